@@ -1,0 +1,124 @@
+"""Frames, units, poses and similarity transforms -- the one place for them.
+
+Frames (``shared/DESIGN.md``):
+
+- **Floorplan frame**: continuous pixel coordinates of the floorplan image,
+  x = column, y = row; pixel ``(col, row)`` covers ``[col, col+1) x [row, row+1)``,
+  its centre is ``(col + 0.5, row + 0.5)``.  Angles are measured from +x
+  towards +y.
+- **World frame**: metres, z up, the simulator's.  The world is the floorplan at
+  its true scale ``s`` (metres per pixel): ``x_w = s * x_px``, ``y_w = s * y_px``.
+  There is no reflection, so headings are the same number in both frames and a
+  world scan and a floorplan scan share one handedness.
+
+The true scale is known only to the simulator and the evaluator; robot-side code
+uses :class:`Similarity2D` estimates instead (paper III-C.2: scale, rotation,
+translation, one scale for x and y).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fprepro.errors import FpreproError
+
+
+def wrap_angle(a):
+    """Wrap angles (radians) to ``[-pi, pi)``."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """A planar pose ``(x, y, theta)`` in one frame; units are the frame's."""
+
+    x: float
+    y: float
+    theta: float = 0.0
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.array([self.x, self.y], dtype=float)
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.theta], dtype=float)
+
+
+@dataclass(frozen=True)
+class Similarity2D:
+    """``p' = scale * R(rotation) @ p + translation`` (paper III-C.2)."""
+
+    scale: float
+    rotation: float
+    translation: tuple[float, float] = (0.0, 0.0)
+
+    def matrix(self) -> np.ndarray:
+        c, s = np.cos(self.rotation), np.sin(self.rotation)
+        tx, ty = self.translation
+        return np.array([[self.scale * c, -self.scale * s, tx],
+                         [self.scale * s, self.scale * c, ty],
+                         [0.0, 0.0, 1.0]])
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        """Transform an ``(N, 2)`` array of points."""
+        m = self.matrix()
+        p = np.asarray(points, dtype=float)
+        return p @ m[:2, :2].T + m[:2, 2]
+
+    def apply_pose(self, pose: Pose2D) -> Pose2D:
+        x, y = self.apply(np.array([[pose.x, pose.y]]))[0]
+        return Pose2D(float(x), float(y), float(wrap_angle(pose.theta + self.rotation)))
+
+    def inverse(self) -> "Similarity2D":
+        inv_s = 1.0 / self.scale
+        c, s = np.cos(-self.rotation), np.sin(-self.rotation)
+        tx, ty = self.translation
+        t = -inv_s * np.array([c * tx - s * ty, s * tx + c * ty])
+        return Similarity2D(inv_s, float(-self.rotation), (float(t[0]), float(t[1])))
+
+    def compose(self, other: "Similarity2D") -> "Similarity2D":
+        """``self ∘ other``: apply ``other`` first."""
+        m = self.matrix() @ other.matrix()
+        scale = float(np.hypot(m[0, 0], m[1, 0]))
+        return Similarity2D(scale, float(np.arctan2(m[1, 0], m[0, 0])), (float(m[0, 2]), float(m[1, 2])))
+
+    @staticmethod
+    def from_matrix(m: np.ndarray) -> "Similarity2D":
+        """From a 2x3 (or 3x3) matrix of a similarity, e.g. OpenCV's estimateAffinePartial2D."""
+        m = np.asarray(m, dtype=float)
+        return Similarity2D(float(np.hypot(m[0, 0], m[1, 0])), float(np.arctan2(m[1, 0], m[0, 0])),
+                            (float(m[0, 2]), float(m[1, 2])))
+
+
+def check_scale(meters_per_pixel: float) -> float:
+    """Validate a metres-per-pixel scale."""
+    s = float(meters_per_pixel)
+    if not np.isfinite(s) or s <= 0:
+        raise FpreproError(f"metres per pixel must be a positive number, got {meters_per_pixel!r}")
+    return s
+
+
+def pixels_to_meters(points_px, meters_per_pixel: float) -> np.ndarray:
+    """Floorplan-frame points (pixels) to world-frame points (metres)."""
+    return np.asarray(points_px, dtype=float) * check_scale(meters_per_pixel)
+
+
+def meters_to_pixels(points_m, meters_per_pixel: float) -> np.ndarray:
+    """World-frame points (metres) to floorplan-frame points (pixels)."""
+    return np.asarray(points_m, dtype=float) / check_scale(meters_per_pixel)
+
+
+def pose_pixels_to_meters(pose: Pose2D, meters_per_pixel: float) -> Pose2D:
+    s = check_scale(meters_per_pixel)
+    return Pose2D(pose.x * s, pose.y * s, pose.theta)
+
+
+def pose_meters_to_pixels(pose: Pose2D, meters_per_pixel: float) -> Pose2D:
+    s = check_scale(meters_per_pixel)
+    return Pose2D(pose.x / s, pose.y / s, pose.theta)
+
+
+def pixel_centres(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Continuous floorplan coordinates ``(x, y)`` of the centres of pixels ``(row, col)``."""
+    return np.stack([np.asarray(cols, float) + 0.5, np.asarray(rows, float) + 0.5], axis=-1)

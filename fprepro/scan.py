@@ -1,0 +1,152 @@
+"""The 360° scan shared by every stage (paper III-A.2, III-B.2, III-C).
+
+A :class:`Scan` is a planar range scan with ``n`` beams evenly spaced over a full
+turn, beam ``i`` at angle ``angle_min + 2*pi*i/n`` in the scan's own frame
+(counter-clockwise from +x towards +y, see :mod:`fprepro.geometry`).  Virtual
+scans of the floorplan are in pixels (``unit="px"``); the robot's outer boundary
+is in metres (``unit="m"``).  Beams with no return hold ``max_range`` and
+``hit = False``.
+
+Two functions serve every later stage:
+
+- :func:`scan_image` renders a scan as the 2D *scan image* that the encoder
+  (III-C.1) and SIFT (III-C.2) use.  Resolution: ``size x size`` pixels
+  (default 128), float32 in ``[0, 1]``, the scan origin at the image centre
+  ``(size/2, size/2)``, image axes parallel to the scan frame's x (column) and
+  y (row).  The scan's free area (the polygon through the beam end points) is
+  filled with 1, everything else is 0.  Normalisation: ranges are scaled by
+  ``pixels_per_unit = radius_fraction * size / q``, where ``q`` is the
+  ``quantile`` (default 0.9) of the hit ranges, so a scan's typical extent
+  fills the same share of the image whatever its unit or scale; points beyond
+  the image are clipped.  The factor is returned, so an image-to-image
+  similarity transform can be turned back into units.
+- :func:`scan_iou` computes the intersection over union of the free areas of
+  two scans placed at two poses in a common frame (IV-B.1's pair labels).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from fprepro.errors import FpreproError
+from fprepro.geometry import Pose2D
+
+DEFAULT_BEAMS = 360
+SCAN_IMAGE_SIZE = 128
+
+
+@dataclass(frozen=True)
+class Scan:
+    """A 360° range scan; ``ranges`` in ``unit`` ("px" or "m")."""
+
+    ranges: np.ndarray
+    max_range: float
+    unit: str = "px"
+    angle_min: float = 0.0
+    hit: np.ndarray | None = None
+
+    def __post_init__(self):
+        r = np.asarray(self.ranges, dtype=np.float64)
+        if r.ndim != 1 or r.size < 8:
+            raise FpreproError(f"a scan needs a 1-D array of at least 8 ranges, got shape {r.shape}")
+        if self.unit not in ("px", "m"):
+            raise FpreproError(f"scan unit must be 'px' or 'm', got {self.unit!r}")
+        object.__setattr__(self, "ranges", r)
+        hit = np.isfinite(r) & (r < self.max_range) if self.hit is None else np.asarray(self.hit, bool)
+        object.__setattr__(self, "hit", hit)
+
+    @property
+    def beams(self) -> int:
+        return int(self.ranges.size)
+
+    @property
+    def angles(self) -> np.ndarray:
+        return beam_angles(self.beams, self.angle_min)
+
+    def points(self) -> np.ndarray:
+        """Beam end points ``(n, 2)`` in the scan frame (no-return beams at ``max_range``)."""
+        r = np.minimum(self.ranges, self.max_range)
+        a = self.angles
+        return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+
+    def scaled(self, factor: float, unit: str | None = None) -> "Scan":
+        """The same scan with every range multiplied by ``factor`` (a unit change)."""
+        return Scan(self.ranges * factor, self.max_range * factor, unit or self.unit, self.angle_min, self.hit)
+
+    def rotated(self, angle: float) -> "Scan":
+        """The scan seen from a frame rotated by ``-angle``: beam layout kept, contents shifted."""
+        shift = angle / (2 * np.pi) * self.beams
+        k = int(np.round(shift))
+        return Scan(np.roll(self.ranges, k), self.max_range, self.unit, self.angle_min, np.roll(self.hit, k))
+
+
+def beam_angles(beams: int = DEFAULT_BEAMS, angle_min: float = 0.0) -> np.ndarray:
+    """Angles (radians) of ``beams`` evenly spaced beams over a full turn."""
+    return angle_min + 2.0 * np.pi * np.arange(beams) / beams
+
+
+@dataclass(frozen=True)
+class ScanImage:
+    """A rendered scan: ``image`` (size x size float32 in [0, 1]) and its scale."""
+
+    image: np.ndarray
+    pixels_per_unit: float
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        h, w = self.image.shape
+        return (w / 2.0, h / 2.0)
+
+
+def normalisation_range(scan: Scan, quantile: float = 0.9) -> float:
+    """The range that :func:`scan_image` maps to ``radius_fraction * size``."""
+    r = scan.ranges[scan.hit] if scan.hit.any() else np.minimum(scan.ranges, scan.max_range)
+    q = float(np.quantile(r, quantile)) if r.size else 0.0
+    return q if q > 0 else 1.0
+
+
+def scan_image(scan: Scan, size: int = SCAN_IMAGE_SIZE, radius_fraction: float = 0.4,
+               quantile: float = 0.9, pixels_per_unit: float | None = None) -> ScanImage:
+    """Render ``scan`` as a filled free-area image (see the module docstring)."""
+    if pixels_per_unit is None:
+        pixels_per_unit = radius_fraction * size / normalisation_range(scan, quantile)
+    pts = scan.points() * pixels_per_unit + size / 2.0
+    img = np.zeros((size, size), np.uint8)
+    poly = np.round(pts * 16).astype(np.int32).reshape(-1, 1, 2)
+    cv2.fillPoly(img, [poly], 255, lineType=cv2.LINE_AA, shift=4)
+    return ScanImage(img.astype(np.float32) / 255.0, float(pixels_per_unit))
+
+
+def scan_images(scans: list[Scan], size: int = SCAN_IMAGE_SIZE, **kw) -> np.ndarray:
+    """Stack of :func:`scan_image` images, shape ``(n, size, size)``."""
+    return np.stack([scan_image(s, size, **kw).image for s in scans]) if scans else np.zeros((0, size, size), np.float32)
+
+
+def scan_polygon(scan: Scan, pose: Pose2D) -> np.ndarray:
+    """The scan's free-area polygon ``(n, 2)`` in the frame of ``pose``."""
+    pts = scan.points()
+    c, s = np.cos(pose.theta), np.sin(pose.theta)
+    return pts @ np.array([[c, s], [-s, c]]) + np.array([pose.x, pose.y])
+
+
+def scan_iou(a: Scan, pose_a: Pose2D, b: Scan, pose_b: Pose2D, grid: int = 256) -> float:
+    """IoU of the free areas of scans ``a`` and ``b`` at their poses in one frame.
+
+    Both scans must be in the same unit as the poses.  The polygons are
+    rasterised on a ``grid x grid`` raster over their joint bounding box.
+    """
+    if a.unit != b.unit:
+        raise FpreproError(f"scan_iou needs scans in one unit, got {a.unit!r} and {b.unit!r}")
+    pa, pb = scan_polygon(a, pose_a), scan_polygon(b, pose_b)
+    lo = np.minimum(pa.min(0), pb.min(0))
+    hi = np.maximum(pa.max(0), pb.max(0))
+    k = (grid - 2) / max(float((hi - lo).max()), 1e-9)
+    masks = []
+    for p in (pa, pb):
+        m = np.zeros((grid, grid), np.uint8)
+        cv2.fillPoly(m, [np.round(((p - lo) * k + 1) * 16).astype(np.int32).reshape(-1, 1, 2)], 1, shift=4)
+        masks.append(m.astype(bool))
+    union = np.count_nonzero(masks[0] | masks[1])
+    return float(np.count_nonzero(masks[0] & masks[1]) / union) if union else 0.0
