@@ -1,0 +1,86 @@
+"""Command line of the kit: ``python -m fprepro COMMAND ...``.
+
+Each stage contributes its commands from its own ``cli`` module
+(``add_commands(subparsers)``) and its benchmark from its own ``bench`` module
+(``add_arguments(parser)`` and ``run(args) -> dict``), so stages stay apart.
+Bad input raises :class:`fprepro.errors.FpreproError`; the CLI prints its one
+line and exits with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+from fprepro.errors import FpreproError
+
+COMMAND_MODULES = (
+    "fprepro.floorplan.cli",
+    "fprepro.perception.cli",
+    "fprepro.localization.cli",
+    "fprepro.reproduce",
+)
+BENCH_MODULES = {
+    "interpreter": "fprepro.floorplan.bench",
+    "perception": "fprepro.perception.bench",
+    "retrieval": "fprepro.localization.bench",
+}
+
+
+def _optional_module(name: str):
+    """Import a stage's module; a stage that is not built yet contributes nothing."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as err:
+        if err.name and name.startswith(err.name):
+            return None
+        raise
+
+
+def _bench(args) -> int:
+    mod = _optional_module(BENCH_MODULES[args.target])
+    if mod is None:
+        raise FpreproError(f"the {args.target} benchmark is not part of this version of the kit")
+    result = mod.run(args)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:>24}: {value}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m fprepro", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        mod = _optional_module(name)
+        if mod is not None:
+            mod.add_commands(sub)
+    bench = sub.add_parser("bench", help="time a stage against a peer in the same run (medians)",
+                           description="Benchmarks: our code and a peer timed in one run; medians of repeats.")
+    bench_sub = bench.add_subparsers(dest="target", required=True, metavar="TARGET")
+    for target, name in BENCH_MODULES.items():
+        mod = _optional_module(name)
+        if mod is None:
+            continue
+        p = bench_sub.add_parser(target, help=(mod.__doc__ or target).strip().splitlines()[0])
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+        mod.add_arguments(p)
+        p.set_defaults(func=_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except FpreproError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
