@@ -1,0 +1,54 @@
+"""``python -m fprepro interpret``: the Floorplan Interpreter on any image (III-A)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.interpreter import InterpreterConfig, interpret
+from fprepro.floorplan.io import load_floorplan
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("interpret", help="floorplan image -> GVD, FTG and virtual scans (paper III-A)",
+                       description="Build the Floorplan Topology Graph of a floorplan image and a 360-degree "
+                                   "virtual scan at each node. Writes DIR/graph.json (networkx node-link JSON, "
+                                   "nodes with x, y in pixels, x = column, y = row; edges with length in pixels), "
+                                   "DIR/graph.png (GVD and FTG over the plan) and DIR/scans.npz.")
+    p.add_argument("image", help="floorplan image (any OpenCV-readable file; free space bright)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder to write graph.json, graph.png, scans.npz")
+    p.add_argument("--threshold", type=float, default=None, metavar="T",
+                   help="grey level 0-255 above which a pixel is free (default: Otsu's threshold)")
+    p.add_argument("--prune-radius", type=float, default=None, metavar="R",
+                   help="merge FTG vertices closer than R pixels (default: 3%% of the larger image side)")
+    p.add_argument("--beams", type=int, default=360, metavar="N", help="beams per virtual scan (default 360)")
+    p.set_defaults(func=run_interpret)
+
+
+def run_interpret(args) -> int:
+    if args.beams < 8:
+        raise FpreproError(f"--beams must be at least 8, got {args.beams}")
+    plan = load_floorplan(args.image, args.threshold)
+    result = interpret(plan, InterpreterConfig(prune_radius=args.prune_radius, beams=args.beams))
+    if result.graph.number_of_nodes() == 0:
+        raise FpreproError(f"{args.image}: the plan gave no FTG nodes; check the image or --threshold")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise FpreproError(f"{out}: cannot create the output folder ({err.strerror})")
+    from fprepro.floorplan.figures import save_ftg_figure
+    data = nx.node_link_data(result.graph, edges="edges")
+    (out / "graph.json").write_text(json.dumps(data))
+    np.savez_compressed(out / "scans.npz", ranges=result.ranges.astype(np.float32),
+                        nodes=np.array(list(result.graph.nodes)), xy=result.ftg.node_xy(),
+                        max_range=result.max_range, unit="px")
+    save_ftg_figure(result, out / "graph.png")
+    g = result.graph
+    print(f"{plan.name}: {plan.shape[1]}x{plan.shape[0]} px, GVD {int(result.ftg.gvd.sum())} px, "
+          f"FTG {g.number_of_nodes()} nodes, {g.number_of_edges()} edges, "
+          f"{nx.number_connected_components(g)} component(s), {args.beams}-beam scans -> {out}")
+    return 0

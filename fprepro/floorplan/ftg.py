@@ -1,0 +1,235 @@
+"""Floorplan Topology Graph extraction (paper III-A.1, Fig. 2b).
+
+From the one-pixel GVD ``P_gvd`` (:mod:`fprepro.floorplan.gvd`):
+
+    W(x)  = { y | y in N_4(x) and y in P_gvd }
+    V^f   = { x | x in P_gvd and |W(x)| >= 3 }
+
+Touching vertex pixels form one vertex (at the pixel of largest clearance).
+Edges ``E^f`` join vertices that a GVD branch connects: the branches are the
+GVD pixels that are not vertices, ordered by a breadth-first (Dijkstra on unit
+and diagonal steps) search from the vertex they leave, all branches at once
+(scipy.sparse.csgraph).  Before that, dead-end spurs shorter than the pruning
+radius are removed (:func:`fprepro.floorplan.gvd.prune_spurs`).  Each edge keeps its ``length`` in pixels and its
+pixel ``polyline`` (simplified to 1 px; ``length`` is its Euclidean length).  A GVD piece with no junction (a loop, a lone corridor)
+gets one vertex where its clearance is largest.  Finally, radius-based pruning
+(as in [7]) sparsifies the graph: taking vertices by decreasing clearance, a
+vertex within ``prune_radius`` of one already kept (and joined to it by a GVD
+path no longer than twice the radius) is merged into it.
+
+Node attributes: ``x``, ``y`` -- continuous floorplan coordinates of the node's
+pixel centre (x = column + 0.5, y = row + 0.5), ``clearance`` in pixels.
+Every node lies in free space.  Per free-space region, only the largest GVD
+piece is kept (others are wall-roughness artefacts), so the FTG of a connected
+free space is connected.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import networkx as nx
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.gvd import DistanceMap, one_pixel_gvd, prune_spurs, significant_pixels
+
+EIGHT = np.ones((3, 3), bool)
+
+
+@dataclass
+class FTG:
+    """The Floorplan Topology Graph and what it was read from."""
+
+    graph: nx.Graph
+    gvd: np.ndarray            # (H, W) bool one-pixel GVD (largest piece per free region)
+    distance: np.ndarray       # (H, W) clearance in pixels
+    prune_radius: float
+
+    def node_xy(self) -> np.ndarray:
+        """``(N, 2)`` node coordinates (pixels) in ``graph.nodes`` order."""
+        return np.array([[d["x"], d["y"]] for _, d in self.graph.nodes(data=True)], float).reshape(-1, 2)
+
+
+def default_prune_radius(shape: tuple[int, int]) -> float:
+    """3 % of the larger image side, at least 8 px."""
+    return max(8.0, 0.03 * max(shape))
+
+
+def main_gvd_pieces(gvd: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Keep, in each free-space region, only its largest 8-connected GVD piece."""
+    pieces, n = ndimage.label(gvd, EIGHT)
+    if n == 0:
+        return gvd
+    regions = ndimage.label(free)[0]
+    size = np.bincount(pieces.ravel(), minlength=n + 1)
+    size[0] = 0
+    pix = np.flatnonzero(pieces.ravel())
+    region_of_piece = np.zeros(n + 1, np.int64)
+    region_of_piece[pieces.ravel()[pix]] = regions.ravel()[pix]
+    best = np.zeros(regions.max() + 1, np.int64)
+    order = np.argsort(size[1:])          # ascending: the last write per region wins
+    best[region_of_piece[1:][order]] = order + 1
+    keep = np.zeros(n + 1, bool)
+    keep[best[best > 0]] = True
+    return keep[pieces]
+
+
+def _pixel_graph(mask: np.ndarray):
+    """Sparse 4-neighbour graph of the True pixels of ``mask`` (the GVD is 4-connected)."""
+    h, w = mask.shape
+    ids = -np.ones(mask.shape, np.int64)
+    rr, cc = np.nonzero(mask)
+    ids[rr, cc] = np.arange(rr.size)
+    rows, cols, wts = [], [], []
+    for dr, dc in ((0, 1), (1, 0)):
+        r2, c2 = rr + dr, cc + dc
+        ok = (r2 < h) & (c2 >= 0) & (c2 < w)
+        a, r2, c2 = np.flatnonzero(ok), r2[ok], c2[ok]
+        b = ids[r2, c2]
+        m = b >= 0
+        rows.append(a[m]); cols.append(b[m]); wts.append(np.full(m.sum(), np.hypot(dr, dc)))
+    rows, cols, wts = map(np.concatenate, (rows, cols, wts))
+    g = sparse.coo_matrix((wts, (rows, cols)), shape=(rr.size, rr.size)).tocsr()
+    return g + g.T, rr, cc, ids
+
+
+def _vertices(gvd: np.ndarray, distance: np.ndarray):
+    """Vertex label image: clusters of |W(x)| >= 3 pixels, plus one per junction-less piece."""
+    p = np.pad(gvd, 1)
+    w4 = (p[:-2, 1:-1].astype(np.int8) + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:])
+    vpix = gvd & (w4 >= 3)
+    vlab, nv = ndimage.label(vpix, EIGHT)
+    pieces, npieces = ndimage.label(gvd, EIGHT)
+    has_vertex = np.zeros(npieces + 1, bool)
+    has_vertex[pieces[vpix]] = True
+    for piece in np.flatnonzero(~has_vertex[1:]) + 1:
+        m = pieces == piece
+        r, c = np.unravel_index(np.argmax(np.where(m, distance, -1)), m.shape)
+        nv += 1
+        vlab[r, c] = nv
+    return vlab, nv
+
+
+def _vertex_sites(vlab: np.ndarray, nv: int, distance: np.ndarray) -> np.ndarray:
+    """``(nv, 2)`` (row, col) of each vertex cluster's pixel of largest clearance."""
+    idx = np.arange(1, nv + 1)
+    pos = ndimage.maximum_position(distance, vlab, idx)
+    return np.array(pos, np.int64).reshape(-1, 2)
+
+
+def _branch_edges(gvd, vlab, nv):
+    """Edges (u, v, length, polyline rows/cols) along GVD branches between vertices."""
+    g, rr, cc, ids = _pixel_graph(gvd)
+    vert = vlab[rr, cc]                           # 0 for branch pixels
+    coo = g.tocoo()
+    i, j, wt = coo.row, coo.col, coo.data
+    # branch-to-branch links form the branches; vertex-to-branch links are where they leave
+    bb = (vert[i] == 0) & (vert[j] == 0)
+    branch_graph = sparse.coo_matrix((wt[bb], (i[bb], j[bb])), shape=g.shape).tocsr()
+    nb, blab = csgraph.connected_components(branch_graph, directed=False)
+    vb = (vert[i] > 0) & (vert[j] == 0)
+    touch_v, touch_p, touch_w = vert[i[vb]], j[vb], wt[vb]
+    edges = []
+    if touch_p.size:
+        branch = blab[touch_p]
+        # one start pixel per branch: its first contact with a vertex
+        order = np.lexsort((touch_v, branch))
+        first = np.ones(order.size, bool)
+        first[1:] = branch[order][1:] != branch[order][:-1]
+        starts = touch_p[order][first]
+        dist, _, src = csgraph.dijkstra(branch_graph, directed=False, indices=starts,
+                                        min_only=True, return_predecessors=True)
+        for b in np.unique(branch):
+            sel = branch == b
+            vs = np.unique(touch_v[sel])
+            if vs.size < 2:
+                continue                                  # a dead end or a loop onto one vertex
+            members = np.flatnonzero(blab == b)
+            members = members[np.argsort(dist[members])]
+            start_v = touch_v[sel][np.argmin(dist[touch_p[sel]])]
+            for v in vs:
+                if v == start_v:
+                    continue
+                end = touch_p[sel][touch_v[sel] == v]
+                far = end[np.argmax(dist[end])]
+                path = members[dist[members] <= dist[far]]
+                edges.append((int(start_v), int(v), rr[path], cc[path]))
+    # vertex clusters that touch each other directly
+    vv = (vert[i] > 0) & (vert[j] > 0) & (vert[i] < vert[j])
+    for a, b in set(zip(vert[i[vv]].tolist(), vert[j[vv]].tolist())):
+        edges.append((a, b, np.zeros(0, np.int64), np.zeros(0, np.int64)))
+    return edges
+
+
+def _build_graph(sites, distance, edges) -> nx.Graph:
+    g = nx.Graph()
+    for k, (r, c) in enumerate(sites, start=1):
+        g.add_node(k, x=float(c) + 0.5, y=float(r) + 0.5, clearance=float(distance[r, c]))
+    for u, v, pr, pc in edges:
+        if u == v:
+            continue
+        ends = sites[[u - 1, v - 1]][:, ::-1] + 0.5
+        pts = np.vstack([ends[:1], np.stack([pc, pr], 1) + 0.5, ends[1:]])
+        poly = cv2.approxPolyDP(pts.astype(np.float32).reshape(-1, 1, 2), 1.0, False).reshape(-1, 2)
+        length = float(np.hypot(*np.diff(poly, axis=0).T).sum())
+        if g.has_edge(u, v) and g.edges[u, v]["length"] <= length:
+            continue
+        g.add_edge(u, v, length=length, polyline=poly.astype(float).round(2).tolist())
+    return g
+
+
+def _merge(g: nx.Graph, keep, drop) -> None:
+    """Contract node ``drop`` into ``keep``, joining polylines and adding the offset."""
+    kx, ky = g.nodes[keep]["x"], g.nodes[keep]["y"]
+    dx, dy = g.nodes[drop]["x"], g.nodes[drop]["y"]
+    hop = float(np.hypot(kx - dx, ky - dy))
+    for nbr, data in list(g[drop].items()):
+        if nbr == keep:
+            continue
+        length = data["length"] + hop
+        if g.has_edge(keep, nbr) and g.edges[keep, nbr]["length"] <= length:
+            continue
+        g.add_edge(keep, nbr, length=length, polyline=[[dx, dy]] + data["polyline"])
+    g.remove_node(drop)
+
+
+def prune_by_radius(g: nx.Graph, radius: float) -> nx.Graph:
+    """Radius-based pruning: merge vertices within ``radius`` into stronger kept ones."""
+    order = sorted(g.nodes, key=lambda n: -g.nodes[n]["clearance"])
+    kept: list = []
+    for n in order:
+        if n not in g:
+            continue
+        xy = np.array([g.nodes[n]["x"], g.nodes[n]["y"]])
+        near = [k for k in kept if np.hypot(*(xy - [g.nodes[k]["x"], g.nodes[k]["y"]])) <= radius]
+        if near:
+            reach = nx.single_source_dijkstra_path_length(g, n, cutoff=2 * radius, weight="length")
+            joined = [k for k in near if k in reach]
+            if joined:
+                _merge(g, min(joined, key=reach.get), n)
+                continue
+        kept.append(n)
+    return nx.convert_node_labels_to_integers(g, ordering="sorted")
+
+
+def extract_ftg(free: np.ndarray, prune_radius: float | None = None,
+                distance_map: DistanceMap | None = None) -> FTG:
+    """The FTG of a free-space mask (pixels); see the module docstring."""
+    free = np.asarray(free, bool)
+    radius = default_prune_radius(free.shape) if prune_radius is None else float(prune_radius)
+    if not np.isfinite(radius) or radius < 0:
+        raise FpreproError(f"prune radius must be a non-negative number of pixels, got {prune_radius}")
+    dm = DistanceMap.from_free(free) if distance_map is None else distance_map
+    distance = dm.distance
+    gvd = one_pixel_gvd(dm.voronoi, free, distance)
+    gvd = prune_spurs(gvd, int(np.ceil(radius)), significant_pixels(gvd, dm))
+    gvd = main_gvd_pieces(gvd, free)
+    vlab, nv = _vertices(gvd, distance)
+    sites = _vertex_sites(vlab, nv, distance)
+    graph = _build_graph(sites, distance, _branch_edges(gvd, vlab, nv))
+    if radius > 0:
+        graph = prune_by_radius(graph, radius)
+    return FTG(graph, gvd, distance, radius)

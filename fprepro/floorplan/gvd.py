@@ -1,0 +1,295 @@
+"""Generalised Voronoi Diagram of a grid (paper III-A.1, after Lau et al. [12]).
+
+The brushfire distance map stores, for every cell, the distance to and the
+position of its nearest occupied cell (the image border counts as occupied).
+Lau et al. keep it up to date under map changes with two waves:
+
+- a *lower* wave from a newly occupied cell ``p``: every cell ``q`` with
+  ``|q - p| < d(q)`` takes ``p`` as its nearest obstacle;
+- a *raise* wave from a cleared cell ``p``: every cell whose nearest obstacle
+  was ``p`` is invalidated and filled again from the obstacles around it.
+
+:class:`DistanceMap` implements both waves exactly and vectorised over the
+affected region (a window around the edit, grown until no obstacle outside it
+could be nearer), so an incremental update equals a from-scratch build cell for
+cell.  The from-scratch build is one vectorised Euclidean feature transform.
+
+Voronoi cells (Lau et al.): a free cell ``s`` and its 4-neighbour ``n`` whose
+nearest obstacles ``o_s``, ``o_n`` lie far apart (not the same wall point:
+``|o_s - o_n| > sqrt(8)``) straddle the bisector; the one of the two nearer to
+it is a Voronoi cell.  :func:`one_pixel_gvd` thins them to the one-pixel-thick,
+4-connected GVD ``P_gvd``, and :func:`prune_spurs` removes the short dead-end
+spurs that rough walls grow, leaving every branch between junctions intact.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from skimage.morphology import skeletonize
+
+SEPARATION_MIN_SQ = 8.0   # nearest obstacles closer than 2*sqrt(2) px are the same wall
+KAPPA = 0.0               # optional angle criterion (|o_s - o_n| > kappa d); off: spurs are pruned later
+
+
+def _sqrt_dist(dr: np.ndarray, dc: np.ndarray) -> np.ndarray:
+    return np.sqrt((dr.astype(np.int64) ** 2 + dc.astype(np.int64) ** 2).astype(np.float64))
+
+
+@dataclass
+class DistanceMap:
+    """Brushfire distance map with Lau et al.'s dynamic update.
+
+    Arrays are over the image padded by one occupied cell on every side;
+    :attr:`distance`, :attr:`nearest` and :attr:`voronoi` give image-frame views.
+    """
+
+    occ: np.ndarray        # (H+2, W+2) bool
+    dist: np.ndarray       # (H+2, W+2) float, 0 on obstacles
+    near_r: np.ndarray     # (H+2, W+2) int row of the nearest obstacle
+    near_c: np.ndarray     # (H+2, W+2) int col of the nearest obstacle
+    voro: np.ndarray       # (H+2, W+2) bool Voronoi cells
+
+    # ----------------------------------------------------------- construction
+    @classmethod
+    def from_free(cls, free: np.ndarray) -> "DistanceMap":
+        """From-scratch build, vectorised (no Python loop over cells)."""
+        occ = np.ones((free.shape[0] + 2, free.shape[1] + 2), bool)
+        occ[1:-1, 1:-1] = ~np.asarray(free, bool)
+        dm = cls(occ, *_feature_transform(occ), np.zeros_like(occ))
+        dm.voro = voronoi_cells(dm.occ, dm.dist, dm.near_r, dm.near_c)
+        return dm
+
+    @property
+    def distance(self) -> np.ndarray:
+        """Clearance of each image cell (pixels)."""
+        return self.dist[1:-1, 1:-1]
+
+    @property
+    def voronoi(self) -> np.ndarray:
+        return self.voro[1:-1, 1:-1]
+
+    @property
+    def free(self) -> np.ndarray:
+        return ~self.occ[1:-1, 1:-1]
+
+    # ------------------------------------------------------------ the two waves
+    def set_obstacles(self, rows, cols) -> None:
+        """Occupy image cells ``(rows, cols)``; lower wave from each."""
+        rows, cols = np.atleast_1d(rows) + 1, np.atleast_1d(cols) + 1
+        new = ~self.occ[rows, cols]
+        rows, cols = rows[new], cols[new]
+        if not rows.size:
+            return
+        self.occ[rows, cols] = True
+        reach = int(np.ceil(self.dist.max())) + 1
+        box = _Box.around(rows, cols, reach, self.occ.shape)
+        for r, c in zip(rows, cols):
+            b = _Box.around(np.array([r]), np.array([c]), reach, self.occ.shape)
+            rr, cc = b.grid()
+            d = _sqrt_dist(rr - r, cc - c)
+            win = b.slices()
+            better = d < self.dist[win]
+            self.dist[win][better] = d[better]
+            self.near_r[win][better] = r
+            self.near_c[win][better] = c
+        self._refresh_voronoi(box.grow(2, self.occ.shape))
+
+    def clear_obstacles(self, rows, cols) -> None:
+        """Free image cells ``(rows, cols)``; raise wave, then refill exactly."""
+        rows, cols = np.atleast_1d(rows) + 1, np.atleast_1d(cols) + 1
+        inner = (rows > 0) & (rows < self.occ.shape[0] - 1) & (cols > 0) & (cols < self.occ.shape[1] - 1)
+        rows, cols = rows[inner], cols[inner]
+        keep = self.occ[rows, cols]
+        rows, cols = rows[keep], cols[keep]
+        if not rows.size:
+            return
+        self.occ[rows, cols] = False
+        reach = int(np.ceil(self.dist.max())) + 1
+        box = _Box.around(rows, cols, reach, self.occ.shape)
+        win = box.slices()
+        cleared = np.zeros(self.occ.shape, bool)
+        cleared[rows, cols] = True
+        raised = cleared[self.near_r[win], self.near_c[win]]          # the raise wave
+        rr, cc = box.grid()
+        self._refill(rr[raised], cc[raised])
+        self._refresh_voronoi(box.grow(2, self.occ.shape))
+
+    def _refill(self, rr: np.ndarray, cc: np.ndarray) -> None:
+        """Exact nearest obstacle for cells ``(rr, cc)`` from a growing window."""
+        if not rr.size:
+            return
+        margin = 2 * int(np.ceil(self.dist[rr, cc].max())) + 2
+        todo = np.ones(rr.size, bool)
+        while todo.any():
+            b = _Box.around(rr[todo], cc[todo], margin, self.occ.shape)
+            d, nr, nc = _feature_transform(self.occ[b.slices()])
+            lr, lc = rr[todo] - b.r0, cc[todo] - b.c0
+            dd = d[lr, lc]
+            # an obstacle outside the window is at least this far from the cell
+            edge = np.minimum.reduce([lr + 1 if b.r0 > 0 else np.full_like(lr, 1 << 30),
+                                      b.r1 - b.r0 - lr if b.r1 < self.occ.shape[0] else np.full_like(lr, 1 << 30),
+                                      lc + 1 if b.c0 > 0 else np.full_like(lc, 1 << 30),
+                                      b.c1 - b.c0 - lc if b.c1 < self.occ.shape[1] else np.full_like(lc, 1 << 30)])
+            ok = dd <= edge
+            idx = np.flatnonzero(todo)[ok]
+            self.dist[rr[idx], cc[idx]] = dd[ok]
+            self.near_r[rr[idx], cc[idx]] = nr[lr[ok], lc[ok]] + b.r0
+            self.near_c[rr[idx], cc[idx]] = nc[lr[ok], lc[ok]] + b.c0
+            todo[idx] = False
+            margin *= 2
+
+    def _refresh_voronoi(self, box: "_Box") -> None:
+        big = box.grow(1, self.occ.shape)
+        win = big.slices()
+        v = voronoi_cells(self.occ[win], self.dist[win], self.near_r[win], self.near_c[win], (big.r0, big.c0))
+        self.voro[box.slices()] = v[box.r0 - big.r0:box.r1 - big.r0, box.c0 - big.c0:box.c1 - big.c0]
+
+
+@dataclass(frozen=True)
+class _Box:
+    r0: int
+    r1: int
+    c0: int
+    c1: int
+
+    @staticmethod
+    def around(rows, cols, margin: int, shape) -> "_Box":
+        return _Box(max(0, int(rows.min()) - margin), min(shape[0], int(rows.max()) + margin + 1),
+                    max(0, int(cols.min()) - margin), min(shape[1], int(cols.max()) + margin + 1))
+
+    def grow(self, m: int, shape) -> "_Box":
+        return _Box(max(0, self.r0 - m), min(shape[0], self.r1 + m), max(0, self.c0 - m), min(shape[1], self.c1 + m))
+
+    def slices(self):
+        return np.s_[self.r0:self.r1, self.c0:self.c1]
+
+    def grid(self):
+        return np.mgrid[self.r0:self.r1, self.c0:self.c1]
+
+
+def _feature_transform(occ: np.ndarray):
+    """Exact Euclidean distance and nearest occupied cell of every cell of ``occ``."""
+    if not occ.any():
+        big = np.full(occ.shape, np.inf)
+        return big, np.zeros(occ.shape, np.int64), np.zeros(occ.shape, np.int64)
+    idx = ndimage.distance_transform_edt(~occ, return_distances=False, return_indices=True)
+    nr, nc = idx[0], idx[1]
+    dr = np.arange(occ.shape[0], dtype=idx.dtype)[:, None] - nr
+    dc = np.arange(occ.shape[1], dtype=idx.dtype)[None, :] - nc
+    return _sqrt_dist(dr, dc), nr.astype(np.int64), nc.astype(np.int64)
+
+
+def voronoi_cells(occ, dist, near_r, near_c, origin=(0, 0), kappa: float = KAPPA) -> np.ndarray:
+    """Voronoi cells of a window (top-left at ``origin``) of a distance map,
+    vectorised over the 4-neighbour pairs whose nearest obstacles differ."""
+    h, w = occ.shape
+    voro = np.zeros(h * w, bool)
+    free = ~occ.ravel()
+    nr, nc, d = near_r.ravel(), near_c.ravel(), dist.ravel()
+    lin = nr * (1 << 20) + nc
+    for step, valid in ((w, None), (1, np.arange(h * w - 1) % w != w - 1)):
+        a = np.arange(h * w - step)
+        b = a + step
+        cand = free[a] & free[b] & (lin[a] != lin[b])
+        if valid is not None:
+            cand &= valid
+        a, b = a[cand], b[cand]
+        sep = (nr[a] - nr[b]) ** 2 + (nc[a] - nc[b]) ** 2
+        far = sep > np.maximum(SEPARATION_MIN_SQ, (kappa * np.minimum(d[a], d[b])) ** 2)
+        a, b = a[far], b[far]
+        ra, ca = a // w + origin[0], a % w + origin[1]
+        rb, cb = b // w + origin[0], b % w + origin[1]
+        gap_a = (ra - nr[b]) ** 2 + (ca - nc[b]) ** 2 - d[a] ** 2
+        gap_b = (rb - nr[a]) ** 2 + (cb - nc[a]) ** 2 - d[b] ** 2
+        voro[a[gap_a <= gap_b]] = True
+        voro[b[gap_b <= gap_a]] = True
+    return voro.reshape(h, w)
+
+
+def one_pixel_gvd(voronoi: np.ndarray, free: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """Thin Voronoi cells to a one-pixel-thick GVD that is 4-connected.
+
+    Thinning (skimage) leaves 8-connected lines; each diagonal-only step gets the
+    bridging cell (of the two) with the larger clearance, so the 4-neighbourhood
+    criterion of the paper sees the lines as connected.
+    """
+    skel = skeletonize(voronoi & free)
+    out = skel.copy()
+    for dc in (1, -1):
+        a = skel[:-1, :-1] if dc == 1 else skel[:-1, 1:]
+        b = skel[1:, 1:] if dc == 1 else skel[1:, :-1]
+        if dc == 1:
+            side1, side2 = skel[1:, :-1], skel[:-1, 1:]      # (r+1, c), (r, c+1)
+            d1, d2 = distance[1:, :-1] * free[1:, :-1], distance[:-1, 1:] * free[:-1, 1:]
+        else:
+            side1, side2 = skel[1:, 1:], skel[:-1, :-1]      # (r+1, c+1), (r, c)
+            d1, d2 = distance[1:, 1:] * free[1:, 1:], distance[:-1, :-1] * free[:-1, :-1]
+        need = a & b & ~side1 & ~side2 & ((d1 > 0) | (d2 > 0))
+        pick1 = need & (d1 >= d2)
+        pick2 = need & ~pick1
+        if dc == 1:
+            out[1:, :-1] |= pick1
+            out[:-1, 1:] |= pick2
+        else:
+            out[1:, 1:] |= pick1
+            out[:-1, :-1] |= pick2
+    return out & free
+
+
+def gvd_of(free: np.ndarray) -> tuple[np.ndarray, DistanceMap]:
+    """One-pixel GVD of a free-space mask, and its distance map."""
+    dm = DistanceMap.from_free(free)
+    return one_pixel_gvd(dm.voronoi, dm.free, dm.distance), dm
+
+
+def _four_degree(mask: np.ndarray) -> np.ndarray:
+    p = np.pad(mask, 1)
+    return (p[:-2, 1:-1].astype(np.int8) + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]) * mask
+
+
+def significant_pixels(gvd: np.ndarray, dm: DistanceMap, kappa: float = 1.0) -> np.ndarray:
+    """GVD pixels whose two nearest obstacles subtend a wide angle (|o_s - o_n| > kappa d).
+
+    Spurs that rough walls grow lie between two nearby points of one wall and
+    are not significant; branches between walls, through doors and into room
+    corners are.
+    """
+    rr, cc = np.nonzero(gvd)
+    pr, pc = rr + 1, cc + 1                      # padded frame of the distance map
+    best = np.zeros(rr.size)
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        nr, nc = dm.near_r[pr + dr, pc + dc], dm.near_c[pr + dr, pc + dc]
+        sep = np.hypot(dm.near_r[pr, pc] - nr, dm.near_c[pr, pc] - nc)
+        best = np.maximum(best, sep)
+    sig = np.zeros_like(gvd)
+    sig[rr, cc] = best > kappa * np.maximum(dm.dist[pr, pc], 1.0)
+    return ndimage.binary_dilation(sig, np.ones((3, 3), bool)) & gvd
+
+
+def prune_spurs(gvd: np.ndarray, length: int, keep: np.ndarray | None = None) -> np.ndarray:
+    """Remove dead-end pixels: first every tip outside ``keep`` until none is
+    left, then any tip, ``length`` times (vectorised over the GVD pixels).
+
+    A branch between two junctions never has a dead end, so it always stays;
+    spurs go, and a junction that only a spur made stops being one.
+    """
+    g = gvd.copy()
+    rr, cc = np.nonzero(g)
+    removable = np.ones(rr.size, bool) if keep is None else ~keep[rr, cc]
+    rounds = [(removable, rr.size)] if keep is not None else []
+    rounds.append((None, int(length)))
+    for mask, count in rounds:
+        for _ in range(count):
+            tip = _four_degree(g)[rr, cc] <= 1
+            if mask is not None:
+                tip &= mask
+            if not tip.any():
+                break
+            g[rr[tip], cc[tip]] = False
+            rr, cc = rr[~tip], cc[~tip]
+            removable = removable[~tip]
+            if mask is not None:
+                mask = removable
+    return g
