@@ -1,0 +1,178 @@
+"""Known-answer tests of the Floorplan Interpreter (paper III-A)."""
+import json
+import subprocess
+import sys
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.ftg import extract_ftg
+from fprepro.floorplan.generator import PlanSpec, generate_plan, generated_plans
+from fprepro.floorplan.gvd import DistanceMap
+from fprepro.floorplan.hm3d import HM3D_SCENES, load_hm3d
+from fprepro.floorplan.io import from_array, load_floorplan
+from fprepro.floorplan.raycast import virtual_ranges
+from fprepro.floorplan.interpreter import interpret
+
+
+def corridor(h=40, w=200, top=10, bottom=30):
+    free = np.zeros((h, w), bool)
+    free[top:bottom, :] = True
+    return free
+
+
+def test_straight_corridor_gvd_is_centre_line():
+    free = corridor()
+    ftg = extract_ftg(free, prune_radius=0)
+    rows, cols = np.nonzero(ftg.gvd)
+    inner = (cols > 15) & (cols < 185)          # away from the open ends
+    assert inner.sum() > 150
+    # corridor rows 10..29: the centre line lies between rows 19 and 20
+    assert set(rows[inner]) <= {19, 20}
+
+
+def test_plus_junction_has_vertex_at_centre():
+    free = np.zeros((121, 121), bool)
+    free[50:71, :] = True
+    free[:, 50:71] = True
+    ftg = extract_ftg(free)
+    xy = ftg.node_xy()
+    d = np.hypot(xy[:, 0] - 60.5, xy[:, 1] - 60.5)
+    assert d.min() <= 2.0
+
+
+def test_rectangular_room_scan_matches_analytic_distances():
+    free = np.zeros((100, 160), bool)
+    free[10:90, 20:140] = True                  # walls: x < 20, x >= 140, y < 10, y >= 90
+    ox, oy = 70.5, 40.5
+    beams = 360
+    r = virtual_ranges(free, np.array([[ox, oy]]), beams)[0]
+    a = 2 * np.pi * np.arange(beams) / beams
+    c, s = np.cos(a), np.sin(a)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 1e-12, (140 - ox) / c, np.where(c < -1e-12, (20 - ox) / c, np.inf))
+        ty = np.where(s > 1e-12, (90 - oy) / s, np.where(s < -1e-12, (10 - oy) / s, np.inf))
+    analytic = np.minimum(tx, ty)
+    assert np.abs(r - analytic).max() <= 1.0
+
+
+def test_scan_from_inside_obstacle_is_refused():
+    free = corridor()
+    with pytest.raises(FpreproError, match="inside an obstacle"):
+        virtual_ranges(free, np.array([[5.5, 2.5]]))
+
+
+def test_incremental_gvd_equals_from_scratch():
+    rng = np.random.default_rng(7)
+    free = generate_plan(PlanSpec(seed=2, height=96, width=128, rooms=4, wall=2, door=10, outside=6)).free.copy()
+    dm = DistanceMap.from_free(free)
+    for k in range(30):
+        r, c = rng.integers(0, free.shape[0], 4), rng.integers(0, free.shape[1], 4)
+        if k % 2:
+            dm.set_obstacles(r, c)
+            free[r, c] = False
+        else:
+            dm.clear_obstacles(r, c)
+            free[r, c] = True
+        ref = DistanceMap.from_free(free)
+        assert np.array_equal(dm.occ, ref.occ)
+        assert np.array_equal(dm.dist, ref.dist), f"distance map differs after edit {k}"
+        # each stored nearest obstacle is occupied and at the stored distance
+        assert dm.occ[dm.near_r, dm.near_c].all()
+        rr, cc = np.indices(dm.occ.shape)
+        assert np.array_equal(np.sqrt((rr - dm.near_r) ** 2 + (cc - dm.near_c) ** 2), dm.dist)
+        # Voronoi cells agree wherever the nearest obstacle is unique up to ties:
+        # a cell whose own or 4-neighbours' nearest obstacle differs only by a tie may differ
+        tie = (dm.near_r != ref.near_r) | (dm.near_c != ref.near_c)
+        near_tie = tie.copy()
+        near_tie[1:] |= tie[:-1]; near_tie[:-1] |= tie[1:]; near_tie[:, 1:] |= tie[:, :-1]; near_tie[:, :-1] |= tie[:, 1:]
+        assert np.array_equal(dm.voro & ~near_tie, ref.voro & ~near_tie), f"Voronoi cells differ after edit {k}"
+
+
+@pytest.mark.parametrize("name", HM3D_SCENES)
+def test_hm3d_ftg_connected_and_in_free_space(name):
+    plan = load_hm3d(name)
+    result = interpret(plan)
+    g = result.graph
+    assert g.number_of_nodes() > 10
+    xy = result.ftg.node_xy()
+    assert plan.is_free(xy[:, 0], xy[:, 1]).all()
+    from scipy import ndimage
+    labels, n = ndimage.label(plan.free)
+    # nodes of one free region form one connected FTG component
+    for comp in nx.connected_components(g):
+        regions = {labels[int(g.nodes[v]["y"]), int(g.nodes[v]["x"])] for v in comp}
+        assert len(regions) == 1
+    regions_with_nodes = {labels[int(y), int(x)] for x, y in xy}
+    assert nx.number_connected_components(g) == len(regions_with_nodes)
+
+
+@pytest.mark.parametrize("plan", generated_plans(range(5)), ids=lambda p: p.name)
+def test_generated_plans_give_connected_ftg(plan):
+    g = interpret(plan).graph
+    assert g.number_of_nodes() >= 4
+    assert nx.is_connected(g)
+
+
+def test_generator_is_deterministic():
+    a = generate_plan(PlanSpec(seed=11)).free
+    b = generate_plan(PlanSpec(seed=11)).free
+    c = generate_plan(PlanSpec(seed=12)).free
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize("img,msg", [
+    (np.full((64, 64), 255, np.uint8), "no walls"),
+    (np.zeros((64, 64), np.uint8), "no free space"),
+    (np.full((20, 64), 255, np.uint8), "at least 32"),
+])
+def test_bad_plans_are_refused(img, msg):
+    with pytest.raises(FpreproError, match=msg):
+        from_array(img)
+
+
+def test_narrow_plan_is_refused():
+    img = np.zeros((64, 64), np.uint8)
+    img[::4, :] = 255
+    with pytest.raises(FpreproError, match="too narrow"):
+        from_array(img)
+
+
+def test_colour_image_loads(tmp_path):
+    import cv2
+    img = np.zeros((80, 90, 3), np.uint8)
+    img[10:70, 10:80] = (200, 255, 230)
+    cv2.imwrite(str(tmp_path / "c.jpg"), img)
+    plan = load_floorplan(tmp_path / "c.jpg")
+    assert plan.free[40, 40] and not plan.free[2, 2]
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "fprepro", *map(str, args)], capture_output=True, text=True)
+
+
+def test_cli_interpret_writes_outputs(tmp_path):
+    import cv2
+    path = tmp_path / "plan.png"
+    cv2.imwrite(str(path), generate_plan(PlanSpec(seed=4)).image())
+    p = run_cli("interpret", path, "--out", tmp_path / "out", "--beams", "90")
+    assert p.returncode == 0, p.stderr
+    data = json.loads((tmp_path / "out" / "graph.json").read_text())
+    assert data["nodes"] and all("x" in n and "y" in n for n in data["nodes"])
+    assert all("length" in e for e in data["edges"])
+    scans = np.load(tmp_path / "out" / "scans.npz")
+    assert scans["ranges"].shape == (len(data["nodes"]), 90)
+    assert (tmp_path / "out" / "graph.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("content", [None, b"not an image"])
+def test_cli_refuses_bad_files_with_one_line(tmp_path, content):
+    path = tmp_path / "bad.png"
+    if content is not None:
+        path.write_bytes(content)
+    p = run_cli("interpret", path, "--out", tmp_path / "out")
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
