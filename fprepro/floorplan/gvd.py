@@ -235,7 +235,25 @@ def one_pixel_gvd(voronoi: np.ndarray, free: np.ndarray, distance: np.ndarray) -
         else:
             out[1:, 1:] |= pick1
             out[:-1, :-1] |= pick2
-    return out & free
+    return _open_blocks(out & free)
+
+
+def _open_blocks(g: np.ndarray, rounds: int = 4) -> np.ndarray:
+    """Remove one pixel from each 2x2 block of GVD pixels -- one whose only
+    4-neighbours are in the block, so connectivity is kept."""
+    g = g.copy()
+    for _ in range(rounds):
+        block = g[:-1, :-1] & g[1:, :-1] & g[:-1, 1:] & g[1:, 1:]
+        if not block.any():
+            break
+        deg = _four_degree(g)
+        br, bc = np.nonzero(block)
+        done = np.zeros(br.size, bool)
+        for dr, dc in ((0, 0), (0, 1), (1, 0), (1, 1)):
+            cand = ~done & (deg[br + dr, bc + dc] == 2)
+            g[br[cand] + dr, bc[cand] + dc] = False
+            done |= cand
+    return g
 
 
 def gvd_of(free: np.ndarray) -> tuple[np.ndarray, DistanceMap]:

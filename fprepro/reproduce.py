@@ -1,0 +1,46 @@
+"""``python -m fprepro reproduce``: run every notebook headless with papermill.
+
+Executed notebooks go to ``results/notebooks/``, figures to ``results/figures/``
+(the notebooks save them there).  The profile (``quick`` or ``full``) is passed
+as the ``profile`` parameter and as ``FPREPRO_PROFILE``.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+from fprepro.errors import FpreproError
+from fprepro.paths import NOTEBOOKS, results_dir
+
+
+def notebooks() -> list:
+    return sorted(NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("reproduce", help="run every notebook headless (papermill) into results/",
+                       description="Execute notebooks/NN_*.ipynb in order with papermill; executed copies "
+                                   "go to results/notebooks/, figures to results/figures/.")
+    p.add_argument("--profile", choices=("quick", "full"), default="quick",
+                   help="quick: a minute or two per notebook; full: the paper-scale run")
+    p.add_argument("--only", nargs="*", default=None, metavar="NN",
+                   help="run only the notebooks whose number is given (e.g. 01 02)")
+    p.set_defaults(func=run_reproduce)
+
+
+def run_reproduce(args) -> int:
+    import papermill as pm
+    books = notebooks()
+    if args.only:
+        books = [b for b in books if b.name[:2] in set(args.only)]
+        if not books:
+            raise FpreproError(f"no notebook numbered {' '.join(args.only)} in {NOTEBOOKS}")
+    out = results_dir("notebooks")
+    os.environ["FPREPRO_PROFILE"] = args.profile
+    for book in books:
+        t = time.perf_counter()
+        pm.execute_notebook(str(book), str(out / book.name), parameters={"profile": args.profile},
+                            cwd=str(book.parent), progress_bar=False, kernel_name="python3")
+        print(f"{book.name}: ok in {time.perf_counter() - t:.0f} s -> {out / book.name}")
+    print(f"{len(books)} notebooks executed; figures in {results_dir('figures')}")
+    return 0
