@@ -115,9 +115,14 @@ def _vertices(gvd: np.ndarray, distance: np.ndarray):
 
 def _vertex_sites(vlab: np.ndarray, nv: int, distance: np.ndarray) -> np.ndarray:
     """``(nv, 2)`` (row, col) of each vertex cluster's pixel of largest clearance."""
-    idx = np.arange(1, nv + 1)
-    pos = ndimage.maximum_position(distance, vlab, idx)
-    return np.array(pos, np.int64).reshape(-1, 2)
+    rr, cc = np.nonzero(vlab)
+    lab = vlab[rr, cc]
+    order = np.lexsort((-distance[rr, cc], lab))       # by label, then clearance descending
+    first = np.ones(order.size, bool)
+    first[1:] = lab[order][1:] != lab[order][:-1]
+    sites = np.zeros((nv, 2), np.int64)
+    sites[lab[order][first] - 1] = np.stack([rr[order][first], cc[order][first]], 1)
+    return sites
 
 
 def _branch_edges(gvd, vlab, nv):
@@ -200,11 +205,13 @@ def prune_by_radius(g: nx.Graph, radius: float) -> nx.Graph:
     """Radius-based pruning: merge vertices within ``radius`` into stronger kept ones."""
     order = sorted(g.nodes, key=lambda n: -g.nodes[n]["clearance"])
     kept: list = []
+    kept_xy = np.zeros((0, 2))
     for n in order:
         if n not in g:
             continue
         xy = np.array([g.nodes[n]["x"], g.nodes[n]["y"]])
-        near = [k for k in kept if np.hypot(*(xy - [g.nodes[k]["x"], g.nodes[k]["y"]])) <= radius]
+        close = np.hypot(*(kept_xy - xy).T) <= radius if kept else np.zeros(0, bool)
+        near = [kept[i] for i in np.flatnonzero(close)]
         if near:
             reach = nx.single_source_dijkstra_path_length(g, n, cutoff=2 * radius, weight="length")
             joined = [k for k in near if k in reach]
@@ -212,6 +219,7 @@ def prune_by_radius(g: nx.Graph, radius: float) -> nx.Graph:
                 _merge(g, min(joined, key=reach.get), n)
                 continue
         kept.append(n)
+        kept_xy = np.vstack([kept_xy, xy])
     return nx.convert_node_labels_to_integers(g, ordering="sorted")
 
 

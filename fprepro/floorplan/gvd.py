@@ -293,21 +293,19 @@ def prune_spurs(gvd: np.ndarray, length: int, keep: np.ndarray | None = None) ->
     A branch between two junctions never has a dead end, so it always stays;
     spurs go, and a junction that only a spur made stops being one.
     """
-    g = gvd.copy()
+    g = np.pad(gvd, 1)
     rr, cc = np.nonzero(g)
-    removable = np.ones(rr.size, bool) if keep is None else ~keep[rr, cc]
-    rounds = [(removable, rr.size)] if keep is not None else []
-    rounds.append((None, int(length)))
-    for mask, count in rounds:
+    removable = np.ones(rr.size, bool) if keep is None else ~np.pad(keep, 1)[rr, cc]
+    rounds = [(True, rr.size)] if keep is not None else []
+    rounds.append((False, int(length)))
+    for only_removable, count in rounds:
         for _ in range(count):
-            tip = _four_degree(g)[rr, cc] <= 1
-            if mask is not None:
-                tip &= mask
+            deg = g[rr - 1, cc].astype(np.int8) + g[rr + 1, cc] + g[rr, cc - 1] + g[rr, cc + 1]
+            tip = deg <= 1
+            if only_removable:
+                tip &= removable
             if not tip.any():
                 break
             g[rr[tip], cc[tip]] = False
-            rr, cc = rr[~tip], cc[~tip]
-            removable = removable[~tip]
-            if mask is not None:
-                mask = removable
-    return g
+            rr, cc, removable = rr[~tip], cc[~tip], removable[~tip]
+    return g[1:-1, 1:-1]
