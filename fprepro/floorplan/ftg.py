@@ -34,7 +34,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.gvd import DistanceMap, one_pixel_gvd, prune_spurs, significant_pixels
+from fprepro.floorplan.gvd import DistanceMap, one_pixel_gvd, prune_spurs
 
 EIGHT = np.ones((3, 3), bool)
 
@@ -233,7 +233,7 @@ def extract_ftg(free: np.ndarray, prune_radius: float | None = None,
     dm = DistanceMap.from_free(free) if distance_map is None else distance_map
     distance = dm.distance
     gvd = one_pixel_gvd(dm.voronoi, free, distance)
-    gvd = prune_spurs(gvd, int(np.ceil(radius)), significant_pixels(gvd, dm))
+    gvd = prune_spurs(gvd, distance, radius)
     gvd = main_gvd_pieces(gvd, free)
     vlab, nv = _vertices(gvd, distance)
     sites = _vertex_sites(vlab, nv, distance)

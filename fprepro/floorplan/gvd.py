@@ -30,6 +30,7 @@ from scipy import ndimage
 from skimage.morphology import skeletonize
 
 SEPARATION_MIN_SQ = 8.0   # nearest obstacles closer than 2*sqrt(2) px are the same wall
+SPUR_FACTOR = 1.2          # a dead end shorter than 1.2 x its clearance is a spur
 KAPPA = 0.0               # optional angle criterion (|o_s - o_n| > kappa d); off: spurs are pruned later
 
 
@@ -174,38 +175,38 @@ def _feature_transform(occ: np.ndarray):
     if not occ.any():
         big = np.full(occ.shape, np.inf)
         return big, np.zeros(occ.shape, np.int64), np.zeros(occ.shape, np.int64)
-    idx = ndimage.distance_transform_edt(~occ, return_distances=False, return_indices=True)
-    nr, nc = idx[0], idx[1]
-    dr = np.arange(occ.shape[0], dtype=idx.dtype)[:, None] - nr
-    dc = np.arange(occ.shape[1], dtype=idx.dtype)[None, :] - nc
-    return _sqrt_dist(dr, dc), nr.astype(np.int64), nc.astype(np.int64)
+    # scipy's distances are sqrt(dr^2 + dc^2) of the feature transform, bit for bit _sqrt_dist's
+    dist, idx = ndimage.distance_transform_edt(~occ, return_distances=True, return_indices=True)
+    return dist, idx[0].astype(np.int64), idx[1].astype(np.int64)
 
 
 def voronoi_cells(occ, dist, near_r, near_c, origin=(0, 0), kappa: float = KAPPA) -> np.ndarray:
     """Voronoi cells of a window (top-left at ``origin``) of a distance map,
-    vectorised over the 4-neighbour pairs whose nearest obstacles differ."""
+    vectorised over all 4-neighbour pairs (array slices, no loop over cells)."""
     h, w = occ.shape
-    voro = np.zeros(h * w, bool)
-    free = ~occ.ravel()
-    nr, nc, d = near_r.ravel(), near_c.ravel(), dist.ravel()
-    lin = nr * (1 << 20) + nc
-    for step, valid in ((w, None), (1, np.arange(h * w - 1) % w != w - 1)):
-        a = np.arange(h * w - step)
-        b = a + step
-        cand = free[a] & free[b] & (lin[a] != lin[b])
-        if valid is not None:
-            cand &= valid
-        a, b = a[cand], b[cand]
-        sep = (nr[a] - nr[b]) ** 2 + (nc[a] - nc[b]) ** 2
-        far = sep > np.maximum(SEPARATION_MIN_SQ, (kappa * np.minimum(d[a], d[b])) ** 2)
-        a, b = a[far], b[far]
-        ra, ca = a // w + origin[0], a % w + origin[1]
-        rb, cb = b // w + origin[0], b % w + origin[1]
-        gap_a = (ra - nr[b]) ** 2 + (ca - nc[b]) ** 2 - d[a] ** 2
-        gap_b = (rb - nr[a]) ** 2 + (cb - nc[a]) ** 2 - d[b] ** 2
-        voro[a[gap_a <= gap_b]] = True
-        voro[b[gap_b <= gap_a]] = True
-    return voro.reshape(h, w)
+    voro = np.zeros(occ.shape, bool)
+    nr, nc = near_r.astype(np.int32), near_c.astype(np.int32)
+    d2 = dist * dist
+    rows = np.arange(h, dtype=np.int32)[:, None] + origin[0]
+    cols = np.arange(w, dtype=np.int32)[None, :] + origin[1]
+    for a, b in ((np.s_[:-1, :], np.s_[1:, :]), (np.s_[:, :-1], np.s_[:, 1:])):
+        dr, dc = nr[a] - nr[b], nc[a] - nc[b]
+        sep = dr * dr + dc * dc
+        far = (sep > SEPARATION_MIN_SQ) & ~occ[a] & ~occ[b]
+        if kappa > 0:
+            far &= sep > (kappa * np.minimum(dist[a], dist[b])) ** 2
+        ia, ib = np.nonzero(far)
+        if a[0].start is None and a[0].stop == -1:      # vertical pairs: b is one row down
+            ra, ca, rb, cb = ia, ib, ia + 1, ib
+        else:
+            ra, ca, rb, cb = ia, ib, ia, ib + 1
+        gr_a, gc_a = rows[ra, 0], cols[0, ca]
+        gr_b, gc_b = rows[rb, 0], cols[0, cb]
+        gap_a = (gr_a - nr[rb, cb]) ** 2 + (gc_a - nc[rb, cb]) ** 2 - d2[ra, ca]
+        gap_b = (gr_b - nr[ra, ca]) ** 2 + (gc_b - nc[ra, ca]) ** 2 - d2[rb, cb]
+        voro[ra[gap_a <= gap_b], ca[gap_a <= gap_b]] = True
+        voro[rb[gap_b <= gap_a], cb[gap_b <= gap_a]] = True
+    return voro
 
 
 def one_pixel_gvd(voronoi: np.ndarray, free: np.ndarray, distance: np.ndarray) -> np.ndarray:
@@ -246,8 +247,12 @@ def _open_blocks(g: np.ndarray, rounds: int = 4) -> np.ndarray:
         block = g[:-1, :-1] & g[1:, :-1] & g[:-1, 1:] & g[1:, 1:]
         if not block.any():
             break
-        deg = _four_degree(g)
         br, bc = np.nonzero(block)
+        deg = np.zeros(g.shape, np.int8)
+        for dr in (0, 1):
+            for dc in (0, 1):
+                r, c = br + dr, bc + dc
+                deg[r, c] = _degree_at(g, r, c)
         done = np.zeros(br.size, bool)
         for dr, dc in ((0, 0), (0, 1), (1, 0), (1, 1)):
             cand = ~done & (deg[br + dr, bc + dc] == 2)
@@ -262,50 +267,63 @@ def gvd_of(free: np.ndarray) -> tuple[np.ndarray, DistanceMap]:
     return one_pixel_gvd(dm.voronoi, dm.free, dm.distance), dm
 
 
+def _degree_at(g: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """4-degree of pixels ``(r, c)`` of ``g`` (image edges count as empty)."""
+    h, w = g.shape
+    deg = np.zeros(r.size, np.int8)
+    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        rr, cc = r + dr, c + dc
+        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+        deg[ok] += g[rr[ok], cc[ok]]
+    return deg
+
+
 def _four_degree(mask: np.ndarray) -> np.ndarray:
     p = np.pad(mask, 1)
     return (p[:-2, 1:-1].astype(np.int8) + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]) * mask
 
 
-def significant_pixels(gvd: np.ndarray, dm: DistanceMap, kappa: float = 1.0) -> np.ndarray:
-    """GVD pixels whose two nearest obstacles subtend a wide angle (|o_s - o_n| > kappa d).
+def prune_spurs(gvd: np.ndarray, distance: np.ndarray, min_length: float,
+                spur_factor: float = SPUR_FACTOR) -> np.ndarray:
+    """Remove dead-end spurs, whole branches at a time (vectorised).
 
-    Spurs that rough walls grow lie between two nearby points of one wall and
-    are not significant; branches between walls, through doors and into room
-    corners are.
-    """
-    rr, cc = np.nonzero(gvd)
-    pr, pc = rr + 1, cc + 1                      # padded frame of the distance map
-    best = np.zeros(rr.size)
-    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-        nr, nc = dm.near_r[pr + dr, pc + dc], dm.near_c[pr + dr, pc + dc]
-        sep = np.hypot(dm.near_r[pr, pc] - nr, dm.near_c[pr, pc] - nc)
-        best = np.maximum(best, sep)
-    sig = np.zeros_like(gvd)
-    sig[rr, cc] = best > kappa * np.maximum(dm.dist[pr, pc], 1.0)
-    return ndimage.binary_dilation(sig, np.ones((3, 3), bool)) & gvd
-
-
-def prune_spurs(gvd: np.ndarray, length: int, keep: np.ndarray | None = None) -> np.ndarray:
-    """Remove dead-end pixels: first every tip outside ``keep`` until none is
-    left, then any tip, ``length`` times (vectorised over the GVD pixels).
-
-    A branch between two junctions never has a dead end, so it always stays;
-    spurs go, and a junction that only a spur made stops being one.
+    A dead-end branch (the pixels from a tip to the nearest junction) is a spur
+    if it is shorter than ``min_length`` or than ``spur_factor`` times its
+    largest clearance: spurs that rough walls grow run straight from the GVD to
+    the wall (length ~ clearance), while a branch into a room corner is about
+    sqrt(2) times longer.  Repeated until no spur is left; branches between two
+    junctions never have a tip, so they always stay.
     """
     g = np.pad(gvd, 1)
-    rr, cc = np.nonzero(g)
-    removable = np.ones(rr.size, bool) if keep is None else ~np.pad(keep, 1)[rr, cc]
-    rounds = [(True, rr.size)] if keep is not None else []
-    rounds.append((False, int(length)))
-    for only_removable, count in rounds:
-        for _ in range(count):
-            deg = g[rr - 1, cc].astype(np.int8) + g[rr + 1, cc] + g[rr, cc - 1] + g[rr, cc + 1]
-            tip = deg <= 1
-            if only_removable:
-                tip &= removable
-            if not tip.any():
-                break
-            g[rr[tip], cc[tip]] = False
-            rr, cc, removable = rr[~tip], cc[~tip], removable[~tip]
+    dist = np.pad(distance, 1)
+    for _ in range(8):
+        rr, cc = np.nonzero(g)
+        deg = g[rr - 1, cc].astype(np.int8) + g[rr + 1, cc] + g[rr, cc - 1] + g[rr, cc + 1]
+        plain = np.zeros_like(g)
+        plain[rr[deg <= 2], cc[deg <= 2]] = True
+        labels, n = ndimage.label(plain)
+        if n == 0:
+            break
+        lab = labels[rr, cc]
+        tips = np.bincount(lab[deg <= 1], minlength=n + 1)[1:]
+        length = np.bincount(lab, minlength=n + 1)[1:]
+        touches_junction = np.bincount(lab[_next_to(g, labels, rr, cc, deg)], minlength=n + 1)[1:] > 0
+        widest = np.zeros(n + 1)
+        np.maximum.at(widest, lab, dist[rr, cc])
+        widest = widest[1:]
+        spur = (tips > 0) & touches_junction & ((length < min_length) | (length < spur_factor * widest))
+        if not spur.any():
+            break
+        gone = np.concatenate([[False], spur])[lab]
+        g[rr[gone], cc[gone]] = False
     return g[1:-1, 1:-1]
+
+
+def _next_to(g, labels, rr, cc, deg) -> np.ndarray:
+    """Indices (into rr, cc) of the junction pixels' 4-neighbours, as a mask over rr."""
+    j = deg >= 3
+    jr, jc = rr[j], cc[j]
+    hit = np.zeros(labels.shape, bool)
+    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        hit[jr + dr, jc + dc] = True
+    return hit[rr, cc] & (labels[rr, cc] > 0)
