@@ -1,0 +1,216 @@
+"""Egocentric 3D occupancy map (paper III-B.1).
+
+"A fixed-size egocentric 3D occupancy map that integrates and maintains
+information from multiple frames ... the grids are updated probabilistically by
+using raycasting of the 3D LiDAR points ... as the robot moves in the
+environment, we shift the data in the occupancy map such that the robot is
+always kept centered on the map."
+
+The map is a grid of ``nx x ny x nz`` cells of ``cell`` metres, axis-aligned
+with the odometry frame, covering ``[origin, origin + n*cell)`` in x and y and
+``[0, size_z)`` above the floor in z.  Each cell holds the log-odds of
+occupancy, ``l = log(p / (1 - p))``, updated per frame by the standard inverse
+sensor model (Probabilistic Robotics, occupancy grid mapping)::
+
+    l_t = clamp(l_{t-1} + l_hit,  l_min, l_max)   for a cell holding a return
+    l_t = clamp(l_{t-1} + l_miss, l_min, l_max)   for a cell a ray passed through
+
+As in OctoMap's discretised insertion, each frame updates each cell at most
+once (a cell both hit and passed counts as hit), and rays are cast from the
+sensor to the centres of the distinct end cells; rays are sampled every
+``ray_step`` cells, all rays of a frame at once (no Python loop over rays).
+Returns outside the map mark free space up to the map border.
+
+Shifting: the map origin is kept at ``round(robot / cell) - n/2`` cells, an
+integer number of cells, so the data moves by whole cells and a wall cell stays
+at the same odometry-frame position; cells that enter across the border are
+unknown (``l = 0``).  Flattening (Fig. 4a): a column is occupied if any cell in
+the robot's height band is occupied, free if none is and one is free, unknown
+otherwise.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fprepro.errors import FpreproError
+from fprepro.geometry import Pose2D
+from fprepro.sim.config import PerceptionSpec
+from fprepro.sim.observation import PointCloud
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class FlatMap:
+    """The 2D map: ``state[row, col]`` (row = y, col = x) in {UNKNOWN, FREE, OCCUPIED}.
+
+    Cell ``(row, col)`` covers ``origin + (col, row) * cell`` to one cell further, odometry frame, metres.
+    """
+
+    state: np.ndarray
+    origin: tuple[float, float]
+    cell: float
+
+    @property
+    def free(self) -> np.ndarray:
+        return self.state == FREE
+
+    @property
+    def occupied(self) -> np.ndarray:
+        return self.state == OCCUPIED
+
+    def cell_to_odom(self, xy_cells: np.ndarray) -> np.ndarray:
+        """Continuous cell coordinates ``(x = col, y = row)`` to odometry-frame metres."""
+        return np.asarray(xy_cells, float) * self.cell + np.asarray(self.origin)
+
+    def odom_to_cell(self, xy_m: np.ndarray) -> np.ndarray:
+        return (np.asarray(xy_m, float) - np.asarray(self.origin)) / self.cell
+
+
+@dataclass
+class EgocentricMap:
+    """A robot-centred 3D log-odds grid; ``band`` is the robot's height band (m above the floor)."""
+
+    spec: PerceptionSpec
+    band: tuple[float, float]
+    log_odds: np.ndarray = field(init=False)
+    origin_index: np.ndarray = field(init=False)     # (ix0, iy0): odometry cell of grid cell (0, 0)
+    frames: int = 0
+
+    def __post_init__(self):
+        n = int(round(self.spec.size_xy / self.spec.cell))
+        nz = int(round(self.spec.size_z / self.spec.cell))
+        if n < 4 or nz < 1 or n % 2:
+            raise FpreproError(f"egocentric map of {n}x{n}x{nz} cells; size_xy / cell must be an even number >= 4")
+        self.log_odds = np.zeros((n, n, nz), np.float32)
+        self.origin_index = np.array([-n // 2, -n // 2])
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return self.log_odds.shape
+
+    @property
+    def origin(self) -> np.ndarray:
+        """Odometry-frame metres of the lower corner of grid cell (0, 0)."""
+        return self.origin_index * self.spec.cell
+
+    def centre_index(self, xy: np.ndarray) -> np.ndarray:
+        return np.floor(np.asarray(xy, float) / self.spec.cell + 0.5).astype(int) - self.shape[0] // 2
+
+    def recentre(self, xy: np.ndarray) -> np.ndarray:
+        """Shift the data so the robot at odometry ``xy`` (m) is at the centre; returns the shift (cells)."""
+        new = self.centre_index(xy)
+        d = new - self.origin_index
+        if d.any():
+            self.log_odds = shifted(self.log_odds, int(d[0]), int(d[1]))
+            self.origin_index = new
+        return d
+
+    def update(self, cloud: PointCloud, odom: Pose2D) -> None:
+        """Integrate one frame taken at odometry pose ``odom`` (recentres first)."""
+        self.recentre(np.array([odom.x, odom.y]))
+        sensor = np.array([odom.x, odom.y, cloud.sensor_height])
+        hit_cells, free_cells = self.frame_cells(sensor, to_odom(cloud, odom))
+        flat = self.log_odds.reshape(-1)
+        flat[free_cells] += self.spec.log_odds_miss
+        flat[hit_cells] += self.spec.log_odds_hit          # a repeated index is updated once
+        np.clip(self.log_odds, self.spec.log_odds_min, self.spec.log_odds_max, out=self.log_odds)
+        self.frames += 1
+
+    def to_grid(self, pts: np.ndarray) -> np.ndarray:
+        """Odometry-frame points (z above the floor) in continuous grid units (cells from cell (0, 0, 0))."""
+        lo = np.array([*self.origin, 0.0])
+        return (np.asarray(pts, float) - lo) / self.spec.cell
+
+    def flat_index(self, g: np.ndarray) -> np.ndarray:
+        """Flat cell indices of points in grid units (all inside the grid)."""
+        _, ny, nz = self.shape
+        i = np.floor(g).astype(np.int64)
+        return (i[:, 0] * ny + i[:, 1]) * nz + i[:, 2]
+
+    def frame_cells(self, sensor: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat indices of the cells a frame hits and of those its rays pass (each once, hits excluded).
+
+        ``sensor`` (3,) and ``pts`` (N, 3) in the odometry frame, z above the floor.
+        """
+        shape = np.array(self.shape, float)
+        n_cells = self.log_odds.size
+        gs, gp = self.to_grid(sensor[None, :])[0], self.to_grid(pts)
+        inside = np.all((gp >= 0) & (gp < shape), axis=1)
+        hit = self.flat_index(gp[inside])
+        end = clip_to_box(gs, gp, np.full(3, 1e-6), shape - 1e-6)
+        mark = np.zeros(n_cells, bool)
+        mark[self.flat_index(end)] = True                   # distinct end cells
+        targets = np.flatnonzero(mark)
+        centres = np.stack(np.unravel_index(targets, self.shape), axis=1) + 0.5
+        mark[:] = False
+        mark[self.ray_samples(gs, centres)] = True
+        mark[hit] = False
+        return hit, np.flatnonzero(mark)
+
+    def ray_samples(self, gs: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Flat indices of cells sampled every ``ray_step`` cells from ``gs`` towards ``ends`` (grid units),
+        stopping half a cell short of each end."""
+        step = self.spec.ray_step
+        v = (ends - gs).astype(np.float32)
+        length = np.sqrt((v * v).sum(axis=1))
+        count = np.maximum(np.floor((length - 0.5) / step).astype(np.int64) + 1, 0)
+        ray = np.repeat(np.arange(ends.shape[0]), count)
+        first = np.repeat(np.cumsum(count) - count, count)
+        t = ((np.arange(ray.size) - first) * step).astype(np.float32)
+        u = v / np.maximum(length, 1e-6)[:, None]
+        _, ny, nz = self.shape
+        ix = np.floor(gs[0] + u[ray, 0] * t).astype(np.int64)
+        iy = np.floor(gs[1] + u[ray, 1] * t).astype(np.int64)
+        iz = np.floor(gs[2] + u[ray, 2] * t).astype(np.int64)
+        return (ix * ny + iy) * nz + iz
+
+    def flatten(self) -> FlatMap:
+        """The 2D map over the robot's height band (Fig. 4a)."""
+        c = self.spec.cell
+        k0 = max(int(np.floor(self.band[0] / c)), 0)
+        k1 = min(int(np.ceil(self.band[1] / c)), self.shape[2])
+        band = self.log_odds[:, :, k0:k1]
+        occ = (band > self.spec.occupied_threshold).any(axis=2)
+        free = ~occ & (band < self.spec.free_threshold).any(axis=2)
+        state = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN)).astype(np.uint8).T
+        o = self.origin
+        return FlatMap(np.ascontiguousarray(state), (float(o[0]), float(o[1])), float(c))
+
+
+def to_odom(cloud: PointCloud, odom: Pose2D) -> np.ndarray:
+    """Cloud points into the odometry frame, z measured from the floor."""
+    ct, st = np.cos(odom.theta), np.sin(odom.theta)
+    p = cloud.points.astype(np.float64)
+    x = odom.x + ct * p[:, 0] - st * p[:, 1]
+    y = odom.y + st * p[:, 0] + ct * p[:, 1]
+    return np.stack([x, y, p[:, 2] + cloud.sensor_height], axis=1)
+
+
+def clip_to_box(origin: np.ndarray, pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Segments ``origin -> pts`` cut where they leave the box ``[lo, hi]`` (origin inside)."""
+    out = np.array(pts, dtype=float)
+    outside = np.flatnonzero(np.any((out < lo) | (out > hi), axis=1))
+    v = out[outside] - origin
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_hi = np.where(v > 0, (hi - origin) / v, np.inf)
+        t_lo = np.where(v < 0, (lo - origin) / v, np.inf)
+    t = np.minimum(1.0, np.minimum(t_hi, t_lo).min(axis=1))
+    out[outside] = origin + v * t[:, None]
+    return out
+
+
+def shifted(grid: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """``grid`` with its data moved by ``(-dx, -dy)`` cells; cells entering at the border are 0 (unknown)."""
+    out = np.zeros_like(grid)
+    nx, ny = grid.shape[:2]
+    if abs(dx) >= nx or abs(dy) >= ny:
+        return out
+    sx = slice(max(dx, 0), nx + min(dx, 0))
+    sy = slice(max(dy, 0), ny + min(dy, 0))
+    tx = slice(max(-dx, 0), nx + min(-dx, 0))
+    ty = slice(max(-dy, 0), ny + min(-dy, 0))
+    out[tx, ty] = grid[sx, sy]
+    return out

@@ -1,0 +1,64 @@
+"""The perception step of paper III-B, one LiDAR frame at a time (Fig. 1, "Perception").
+
+Per observation: integrate the odometry increment into the odometry pose,
+update the egocentric occupancy map (III-B.1), flatten it and extract the
+waypoint subgraph (III-B.1, Fig. 4), and extract the outer boundary of the
+frame (III-B.2, Fig. 5) next to the raw horizontal slice.  Robot side only:
+inputs are observations and the robot's own geometry, never the floorplan's
+scale or the true pose.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fprepro.geometry import Pose2D
+from fprepro.perception.boundary import outer_boundary, raw_slice
+from fprepro.perception.occupancy import EgocentricMap, FlatMap
+from fprepro.perception.waypoints import WaypointSubgraph, waypoint_subgraph
+from fprepro.scan import Scan
+from fprepro.sim.config import Environment, PerceptionSpec, RobotSpec
+from fprepro.sim.observation import Observation, PointCloud
+
+
+@dataclass(frozen=True)
+class PerceptionResult:
+    """What perception hands the localization and graph stages for one frame."""
+
+    outer_boundary: Scan
+    raw_slice: Scan
+    waypoints: WaypointSubgraph | None
+    flat: FlatMap
+    odom: Pose2D
+
+
+@dataclass
+class Perception:
+    """Stateful robot-side perception: the egocentric map and the odometry pose."""
+
+    spec: PerceptionSpec
+    robot: RobotSpec
+    prune_radius_m: float = 0.8
+    odom: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
+    map: EgocentricMap = field(init=False)
+
+    def __post_init__(self):
+        self.map = EgocentricMap(self.spec, (self.robot.floor_clearance, self.robot.height))
+
+    @classmethod
+    def from_environment(cls, env: Environment) -> "Perception":
+        return cls(env.perception, env.robot)
+
+    def boundaries(self, cloud: PointCloud) -> tuple[Scan, Scan]:
+        """Outer boundary and raw slice of one frame (sensor frame, metres)."""
+        s = self.spec
+        return (outer_boundary(cloud, s.beams, s.boundary_min_height, s.boundary_max_height),
+                raw_slice(cloud, s.beams, s.slice_max_elevation_deg))
+
+    def step(self, obs: Observation, waypoints: bool = True) -> PerceptionResult:
+        """One perception step on an observation."""
+        self.odom = obs.odometry.apply(self.odom)
+        self.map.update(obs.cloud, self.odom)
+        flat = self.map.flatten()
+        wp = waypoint_subgraph(flat, self.prune_radius_m) if waypoints else None
+        ob, rs = self.boundaries(obs.cloud)
+        return PerceptionResult(ob, rs, wp, flat, self.odom)

@@ -1,0 +1,242 @@
+"""The declared world (paper IV, stand-in for Habitat + HM3D): ``environment/*.toml``.
+
+``environment/robot.toml`` declares the robot (body radius, height, sensor mount
+height), the VLP-16-like LiDAR, the odometry noise (Probabilistic Robotics,
+``sample_motion_model_odometry``, alpha1..alpha4) and the robot-side perception
+settings (III-B).  ``environment/scenes.toml`` is the scene catalogue: per scene
+its floorplan source, true metres-per-pixel, wall height, clutter seed and
+density, start poses.  Read with the standard library's ``tomllib``; every
+number is typed and checked here, once.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from fprepro.errors import FpreproError
+from fprepro.geometry import Pose2D, check_scale
+from fprepro.paths import ENVIRONMENT, REPO
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Body and sensor mount (metres)."""
+
+    radius: float = 0.20
+    height: float = 0.60
+    sensor_height: float = 0.55
+    floor_clearance: float = 0.10
+    max_step: float = 0.05
+
+
+@dataclass(frozen=True)
+class LidarSpec:
+    """A multi-ring spinning LiDAR (VLP-16-like by default)."""
+
+    rings: int = 16
+    elevation_min_deg: float = -15.0
+    elevation_max_deg: float = 15.0
+    azimuth_steps: int = 1800
+    rate_hz: float = 10.0
+    max_range: float = 100.0
+    min_range: float = 0.30
+    range_noise_sigma: float = 0.03
+    threads: int = 2
+
+    @property
+    def rays(self) -> int:
+        return self.rings * self.azimuth_steps
+
+    def elevations(self) -> np.ndarray:
+        """Ring elevations (radians), ring 0 lowest."""
+        return np.deg2rad(np.linspace(self.elevation_min_deg, self.elevation_max_deg, self.rings))
+
+
+@dataclass(frozen=True)
+class OdometryNoise:
+    """alpha1..alpha4 of Probabilistic Robotics' odometry motion model (Table 5.6)."""
+
+    alpha1: float = 0.05
+    alpha2: float = 0.01
+    alpha3: float = 0.05
+    alpha4: float = 0.01
+
+
+@dataclass(frozen=True)
+class PerceptionSpec:
+    """Robot-side settings of III-B (metres, log-odds); no floorplan scale."""
+
+    cell: float = 0.10
+    size_xy: float = 16.0
+    size_z: float = 2.0
+    log_odds_hit: float = 0.85
+    log_odds_miss: float = -0.4
+    log_odds_min: float = -2.0
+    log_odds_max: float = 3.5
+    occupied_threshold: float = 0.0
+    free_threshold: float = 0.0
+    ray_step: float = 0.5
+    beams: int = 360
+    boundary_min_height: float = 0.15
+    boundary_max_height: float = 2.20
+    slice_max_elevation_deg: float = 1.5
+
+
+@dataclass(frozen=True)
+class FurnitureKind:
+    """One kind of clutter: footprint ``length`` x ``depth`` and ``height`` ranges (m)."""
+
+    name: str
+    tall: bool
+    length: tuple[float, float]
+    depth: tuple[float, float]
+    height: tuple[float, float]
+    against_wall: bool = True
+
+
+@dataclass(frozen=True)
+class ClutterSpec:
+    """How much clutter, of which kinds, from which seed."""
+
+    seed: int = 0
+    density: float = 0.06
+    tall_fraction: float = 0.35
+    wall_gap: float = 0.03
+    attempts: int = 400
+    kinds: tuple[FurnitureKind, ...] = ()
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """One catalogue entry; ``true_meters_per_pixel`` is for the simulator and evaluator only."""
+
+    name: str
+    source: str
+    true_meters_per_pixel: float
+    wall_height: float = 2.6
+    ceiling: bool = True
+    clutter: ClutterSpec = field(default_factory=ClutterSpec)
+    start_poses: tuple[Pose2D, ...] = ()   # floorplan pixels, radians
+    evaluation: bool = False
+    paper_scene: int | None = None
+
+
+@dataclass(frozen=True)
+class Environment:
+    """Everything ``environment/`` declares."""
+
+    robot: RobotSpec
+    lidar: LidarSpec
+    odometry: OdometryNoise
+    perception: PerceptionSpec
+    scenes: dict[str, SceneSpec]
+    default_clutter: ClutterSpec
+
+    def scene(self, name: str) -> SceneSpec:
+        if name not in self.scenes:
+            raise FpreproError(f"unknown scene {name!r}; the catalogue has {', '.join(sorted(self.scenes))}")
+        return self.scenes[name]
+
+    @property
+    def evaluation_scenes(self) -> list[str]:
+        return [n for n, s in self.scenes.items() if s.evaluation]
+
+
+def _typed(cls, table: dict, where: str):
+    """A dataclass from a TOML table: unknown keys refused, values cast to the field types."""
+    names = {f.name: f for f in fields(cls)}
+    unknown = set(table) - set(names)
+    if unknown:
+        raise FpreproError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(names)}")
+    out = {}
+    for k, v in table.items():
+        t = names[k].type
+        try:
+            out[k] = int(v) if t == "int" else float(v) if t == "float" else bool(v) if t == "bool" else v
+        except (TypeError, ValueError):
+            raise FpreproError(f"{where}: {k} must be {t}, got {v!r}") from None
+    return cls(**out)
+
+
+def _read(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise FpreproError(f"{path}: missing; the kit declares its world in environment/*.toml") from None
+    except tomllib.TOMLDecodeError as err:
+        raise FpreproError(f"{path}: not valid TOML ({err})") from None
+
+
+def _kinds(table: dict) -> tuple[FurnitureKind, ...]:
+    kinds = []
+    for name, k in table.items():
+        kind = FurnitureKind(name, bool(k["tall"]), tuple(map(float, k["length"])), tuple(map(float, k["depth"])),
+                             tuple(map(float, k["height"])), bool(k.get("against_wall", True)))
+        kinds.append(kind)
+    return tuple(kinds)
+
+
+def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpec:
+    where = f"scenes.toml [scenes.{name}]"
+    for key in ("source", "true_meters_per_pixel"):
+        if key not in t:
+            raise FpreproError(f"{where}: missing {key}")
+    merged = {**defaults, **t}
+    c = replace(clutter, seed=int(merged.get("clutter_seed", 0)),
+                density=float(merged.get("clutter_density", clutter.density)),
+                tall_fraction=float(merged.get("clutter_tall_fraction", clutter.tall_fraction)),
+                wall_gap=float(merged.get("clutter_wall_gap", clutter.wall_gap)),
+                attempts=int(merged.get("clutter_attempts", clutter.attempts)))
+    poses = tuple(Pose2D(float(p[0]), float(p[1]), float(np.deg2rad(p[2]))) for p in t.get("start_poses", []))
+    return SceneSpec(name, str(t["source"]), check_scale(t["true_meters_per_pixel"]),
+                     float(merged.get("wall_height", 2.6)), bool(merged.get("ceiling", True)), c, poses,
+                     bool(t.get("evaluation", False)), t.get("paper_scene"))
+
+
+def load_environment(root: Path | str = ENVIRONMENT) -> Environment:
+    """Read ``robot.toml`` and ``scenes.toml`` from ``root``."""
+    root = Path(root)
+    r = _read(root / "robot.toml")
+    s = _read(root / "scenes.toml")
+    defaults = dict(s.get("defaults", {}))
+    kinds = _kinds(s.get("clutter", {}).get("kinds", {}))
+    clutter = ClutterSpec(density=float(defaults.get("clutter_density", 0.06)),
+                          tall_fraction=float(defaults.get("clutter_tall_fraction", 0.35)),
+                          wall_gap=float(defaults.get("clutter_wall_gap", 0.03)),
+                          attempts=int(defaults.get("clutter_attempts", 400)), kinds=kinds)
+    scenes = {n: _scene(n, t, defaults, clutter) for n, t in s.get("scenes", {}).items()}
+    env = Environment(_typed(RobotSpec, r.get("robot", {}), "robot.toml [robot]"),
+                      _typed(LidarSpec, r.get("lidar", {}), "robot.toml [lidar]"),
+                      _typed(OdometryNoise, r.get("odometry", {}), "robot.toml [odometry]"),
+                      _typed(PerceptionSpec, r.get("perception", {}), "robot.toml [perception]"),
+                      scenes, clutter)
+    check_environment(env)
+    return env
+
+
+def check_environment(env: Environment) -> None:
+    """Refuse inconsistent numbers with one line each."""
+    r, l = env.robot, env.lidar
+    if not 0 < r.sensor_height <= r.height + 0.2 or r.radius <= 0 or not 0 < r.max_step < r.radius:
+        raise FpreproError(f"robot.toml: inconsistent robot {r}")
+    if l.rings < 1 or l.azimuth_steps < 8 or l.max_range <= l.min_range or l.range_noise_sigma < 0:
+        raise FpreproError(f"robot.toml: inconsistent lidar {l}")
+    if not env.default_clutter.kinds:
+        raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
+
+
+def floorplan_for(scene: SceneSpec):
+    """The :class:`fprepro.floorplan.io.Floorplan` a scene's ``source`` names."""
+    from fprepro.floorplan.io import load_floorplan
+    kind, _, arg = scene.source.partition(":")
+    if kind == "hm3d" and arg:
+        from fprepro.floorplan.hm3d import load_hm3d
+        return load_hm3d(arg)
+    if kind == "generated" and arg:
+        from fprepro.floorplan.generator import generated_plans
+        return generated_plans([int(arg)])[0]
+    return load_floorplan(REPO / scene.source)

@@ -1,0 +1,124 @@
+"""The robot: a kinematic base with collision checking and noisy wheel odometry (paper IV).
+
+Motion: a unicycle driven by ``(v, omega)`` for ``dt`` seconds, integrated
+exactly along its arc and cut into sub-steps of at most ``max_step`` metres
+(less than the body radius, so a thin wall cannot be jumped).  Each sub-step's
+pose is checked against the walls and the clutter with pybullet's
+``getClosestPoints`` for the body cylinder (from ``floor_clearance`` to
+``height``); the first colliding sub-step is refused and the robot stays at the
+last free pose.
+
+Odometry: Probabilistic Robotics' ``sample_motion_model_odometry`` (Table 5.6)
+applied to the true motion of each command::
+
+    d_rot1  = atan2(dy, dx) - theta        d_trans = sqrt(dx^2 + dy^2)
+    d_rot2  = dtheta - d_rot1
+    ^d_rot1  = d_rot1  - N(0, a1 d_rot1^2 + a2 d_trans^2)
+    ^d_trans = d_trans - N(0, a3 d_trans^2 + a4 (d_rot1^2 + d_rot2^2))
+    ^d_rot2  = d_rot2  - N(0, a1 d_rot2^2 + a2 d_trans^2)
+
+(the second argument of N is the variance).  The robot side sees only the noisy
+increment; the true pose is ground truth for the evaluator.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+
+from fprepro.geometry import Pose2D, wrap_angle
+from fprepro.sim.config import OdometryNoise, RobotSpec
+from fprepro.sim.observation import OdometryIncrement, compose, relative
+from fprepro.sim.world import World
+
+CONTACT_MARGIN = 0.0
+MIN_TRANS_FOR_HEADING = 1e-3
+
+
+def arc(pose: Pose2D, v: float, omega: float, t: float) -> Pose2D:
+    """The unicycle's pose after driving ``(v, omega)`` for ``t`` seconds from ``pose``."""
+    th = pose.theta
+    if abs(omega) < 1e-9:
+        return Pose2D(float(pose.x + v * t * np.cos(th)), float(pose.y + v * t * np.sin(th)), float(th))
+    r = v / omega
+    th1 = th + omega * t
+    return Pose2D(float(pose.x + r * (np.sin(th1) - np.sin(th))), float(pose.y - r * (np.cos(th1) - np.cos(th))),
+                  float(wrap_angle(th1)))
+
+
+def sample_odometry(true_delta: Pose2D, noise: OdometryNoise, rng: np.random.Generator) -> Pose2D:
+    """A noisy version of a relative motion (in the start pose's frame), by the alpha model."""
+    dx, dy, dth = true_delta.x, true_delta.y, true_delta.theta
+    trans = float(np.hypot(dx, dy))
+    rot1 = float(np.arctan2(dy, dx)) if trans > MIN_TRANS_FOR_HEADING else 0.0
+    rot2 = float(wrap_angle(dth - rot1))
+    a1, a2, a3, a4 = noise.alpha1, noise.alpha2, noise.alpha3, noise.alpha4
+    n = rng.normal(size=3)
+    rot1_h = rot1 - n[0] * np.sqrt(a1 * rot1 ** 2 + a2 * trans ** 2)
+    trans_h = trans - n[1] * np.sqrt(a3 * trans ** 2 + a4 * (rot1 ** 2 + rot2 ** 2))
+    rot2_h = rot2 - n[2] * np.sqrt(a1 * rot2 ** 2 + a2 * trans ** 2)
+    return Pose2D(float(trans_h * np.cos(rot1_h)), float(trans_h * np.sin(rot1_h)),
+                  float(wrap_angle(rot1_h + rot2_h)))
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    """What a command did: the fraction of the asked motion carried out and whether it hit something."""
+
+    completed: float
+    collided: bool
+
+
+@dataclass
+class Robot:
+    """A kinematic base in a :class:`World`; ``pose`` (world metres) is ground truth."""
+
+    world: World
+    spec: RobotSpec
+    pose: Pose2D
+    noise: OdometryNoise = field(default_factory=OdometryNoise)
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    shape: int = field(init=False)
+    _pending: Pose2D = field(init=False)
+
+    def __post_init__(self):
+        h = self.spec.height - self.spec.floor_clearance
+        self.shape = self.world.client.createCollisionShape(pb.GEOM_CYLINDER, radius=self.spec.radius, height=h)
+        self._pending = Pose2D(0.0, 0.0, 0.0)
+
+    def collides(self, pose: Pose2D) -> bool:
+        """Whether the body cylinder at ``pose`` touches a wall or a piece of clutter."""
+        c = self.world.client
+        zc = self.spec.floor_clearance + (self.spec.height - self.spec.floor_clearance) / 2
+        pos = [pose.x, pose.y, zc]
+        r = self.spec.radius
+        near = c.getOverlappingObjects([pose.x - r, pose.y - r, self.spec.floor_clearance],
+                                       [pose.x + r, pose.y + r, self.spec.height]) or []
+        bodies = {b for b, _ in near} & set(self.world.obstacle_bodies)
+        for body in bodies:
+            pts = c.getClosestPoints(bodyA=body, bodyB=-1, distance=CONTACT_MARGIN, collisionShapeB=self.shape,
+                                     collisionShapePositionB=pos)
+            if pts:
+                return True
+        return False
+
+    def move(self, v: float, omega: float, dt: float) -> MoveResult:
+        """Drive ``(v, omega)`` for ``dt`` seconds; a sub-step into an obstacle is refused."""
+        steps = max(1, int(np.ceil(abs(v) * dt / self.spec.max_step)), int(np.ceil(abs(omega) * dt / 0.2)))
+        start, pose = self.pose, self.pose
+        done = 0
+        for k in range(1, steps + 1):
+            nxt = arc(start, v, omega, dt * k / steps)
+            if self.collides(nxt):
+                break
+            pose, done = nxt, k
+        self._pending = compose(self._pending, relative(pose, self.pose))
+        self.pose = pose
+        return MoveResult(done / steps, done < steps)
+
+    def take_odometry(self) -> OdometryIncrement:
+        """The noisy odometry increment of the motion since the last call (and reset it)."""
+        inc = OdometryIncrement(sample_odometry(self._pending, self.noise, self.rng))
+        self._pending = Pose2D(0.0, 0.0, 0.0)
+        return inc

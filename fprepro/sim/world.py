@@ -1,0 +1,336 @@
+"""The simulated world: a floorplan extruded at its true scale, plus clutter (paper IV).
+
+The paper's robot lives in Habitat on HM3D; the kit's lives in a pybullet
+DIRECT world built here from any floorplan and a true metres-per-pixel ``s``
+that only the simulator and the evaluator know (``shared/DESIGN.md``):
+
+- **Walls**: every pixel edge between an occupied cell (the image border counts
+  as occupied, as for the virtual scans of III-A.2) and a free cell becomes a
+  vertical face from the floor to ``wall_height``; collinear edges are merged
+  into runs, so the walls are one concave triangle mesh of a few thousand
+  quads, not a box per pixel.  The floorplan frame maps to the world frame by
+  ``x_w = s * x_px``, ``y_w = s * y_px`` (:mod:`fprepro.geometry`), so a wall
+  face at pixel boundary ``x_px = c`` stands at ``x_w = s * c``.
+- **Floor** and an optional flat **ceiling** at ``wall_height``.
+- **Clutter** the floorplan does not show (the discrepancy the paper is about):
+  seeded axis-aligned boxes of furniture kinds from ``environment/scenes.toml``,
+  low ones (tables, beds, sofas; 0.4--0.9 m) that the LiDAR sees over and tall
+  ones (shelves, wardrobes; 1.6--2.0 m) that hide the walls behind them.  A piece
+  is kept only if the robot's configuration space (free cells farther than the
+  body radius from every obstacle) keeps exactly as many connected parts as
+  before, so every room stays reachable.
+
+Each world owns its ``BulletClient``; there is no global pybullet connection.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+from scipy import ndimage
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.io import Floorplan, clearance
+from fprepro.geometry import check_scale, pixels_to_meters
+from fprepro.sim.config import ClutterSpec, FurnitureKind
+
+FLOOR_THICKNESS = 0.1
+WALL_RGBA = (0.55, 0.55, 0.6, 1.0)
+LOW_RGBA = (0.9, 0.6, 0.2, 1.0)
+TALL_RGBA = (0.2, 0.45, 0.85, 1.0)
+FLOOR_RGBA = (0.95, 0.95, 0.92, 1.0)
+
+
+@dataclass(frozen=True)
+class ClutterPiece:
+    """An axis-aligned box of furniture in the world frame (metres)."""
+
+    kind: str
+    tall: bool
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    height: float
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
+
+    @property
+    def area(self) -> float:
+        return (self.x1 - self.x0) * (self.y1 - self.y0)
+
+
+# ---------------------------------------------------------------- wall geometry
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Maximal runs of True along axis 0 of ``mask`` (a, b): ``(column, start, stop)`` arrays."""
+    m = np.zeros((mask.shape[0] + 2, mask.shape[1]), np.int8)
+    m[1:-1] = mask
+    d = np.diff(m, axis=0)                          # +1 at a run's start, -1 after its end
+    cs, rs = np.nonzero(d.T == 1)
+    ce, re = np.nonzero(d.T == -1)
+    return cs, rs, re                                # nonzero on d.T is ordered by column, then row
+
+
+def wall_segments(free: np.ndarray) -> np.ndarray:
+    """Wall faces of a free mask as segments ``(n, 4)``: ``x0, y0, x1, y1`` in floorplan pixels.
+
+    A face lies on every pixel edge between a free cell and an occupied cell or
+    the image border; collinear neighbouring edges are merged into one segment.
+    """
+    occ = np.ones((free.shape[0] + 2, free.shape[1] + 2), bool)
+    occ[1:-1, 1:-1] = ~np.asarray(free, bool)
+    vert = occ[1:-1, :-1] != occ[1:-1, 1:]          # (h, w+1): edge at x = c between cols c-1 and c
+    horz = occ[:-1, 1:-1] != occ[1:, 1:-1]          # (h+1, w): edge at y = r between rows r-1 and r
+    c, r0, r1 = _runs(vert)                          # runs down the rows of each x boundary
+    v = np.stack([c, r0, c, r1], axis=1)
+    r, c0, c1 = _runs(horz.T)                        # runs along the columns of each y boundary
+    h = np.stack([c0, r, c1, r], axis=1)
+    return np.concatenate([v, h]).astype(np.float64)
+
+
+def wall_mesh(segments_m: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices ``(4n, 3)`` and triangle indices ``(6n,)`` of vertical quads over ``segments_m``."""
+    n = segments_m.shape[0]
+    x0, y0, x1, y1 = segments_m.T
+    z0, z1 = np.zeros(n), np.full(n, float(height))
+    verts = np.stack([np.stack([x0, y0, z0], 1), np.stack([x1, y1, z0], 1),
+                      np.stack([x1, y1, z1], 1), np.stack([x0, y0, z1], 1)], axis=1).reshape(-1, 3)
+    base = 4 * np.arange(n)[:, None]
+    tris = (base + np.array([0, 1, 2, 0, 2, 3])[None, :]).ravel()
+    return verts, tris.astype(np.int32)
+
+
+# ---------------------------------------------------------------- clutter placement
+def footprint_cells(piece: ClutterPiece, meters_per_pixel: float, shape: tuple[int, int]) -> tuple[slice, slice]:
+    """Rows and columns of the floorplan cells a piece's footprint overlaps (clipped to the image)."""
+    s = check_scale(meters_per_pixel)
+    c0, c1 = int(np.floor(piece.x0 / s)), int(np.ceil(piece.x1 / s))
+    r0, r1 = int(np.floor(piece.y0 / s)), int(np.ceil(piece.y1 / s))
+    return slice(max(r0, 0), min(r1, shape[0])), slice(max(c0, 0), min(c1, shape[1]))
+
+
+def clutter_mask(pieces, meters_per_pixel: float, shape: tuple[int, int], tall_only: bool = False) -> np.ndarray:
+    """Floorplan-pixel mask of the cells clutter footprints overlap."""
+    m = np.zeros(shape, bool)
+    for p in pieces:
+        if p.tall or not tall_only:
+            m[footprint_cells(p, meters_per_pixel, shape)] = True
+    return m
+
+
+def configuration_space(free: np.ndarray, radius_px: float) -> np.ndarray:
+    """Cells where a disc of ``radius_px`` fits: clearance above the radius."""
+    return clearance(free) > radius_px
+
+
+@dataclass
+class _Placer:
+    """State of the seeded clutter placement (one scene)."""
+
+    free: np.ndarray
+    s: float
+    radius_px: float
+    spec: ClutterSpec
+    rng: np.random.Generator
+    cspace: np.ndarray = field(init=False)
+    parts: int = field(init=False)
+    taken: np.ndarray = field(init=False)
+    wall_cells: np.ndarray = field(init=False)
+    nearest: np.ndarray = field(init=False)
+    room_cells: np.ndarray = field(init=False)
+    dist: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        occ = np.pad(~self.free, 1, constant_values=True)
+        dist, idx = ndimage.distance_transform_edt(~occ, return_indices=True)
+        self.dist = dist[1:-1, 1:-1]
+        self.nearest = idx[:, 1:-1, 1:-1] - 1                  # (2, h, w) nearest occupied (row, col)
+        self.cspace = self.dist > self.radius_px
+        self.parts = ndimage.label(self.cspace)[1]
+        self.taken = np.zeros_like(self.free)
+        self.wall_cells = np.flatnonzero(self.free & (self.dist <= 1.5))
+        self.room_cells = np.flatnonzero(self.cspace)
+
+    def _against_wall(self, length: float, depth: float):
+        if not self.wall_cells.size:
+            return None
+        k = self.wall_cells[self.rng.integers(self.wall_cells.size)]
+        r, c = np.unravel_index(k, self.free.shape)
+        orr, oc = self.nearest[:, r, c]
+        s, gap = self.s, self.spec.wall_gap
+        yc = (r + 0.5) * s + self.rng.uniform(-0.5, 0.5) * length
+        xc = (c + 0.5) * s + self.rng.uniform(-0.5, 0.5) * length
+        if abs(oc - c) >= abs(orr - r):                           # wall to the left or right
+            xw = (oc + 1) * s + gap if oc < c else oc * s - gap
+            x0, x1 = (xw, xw + depth) if oc < c else (xw - depth, xw)
+            return x0, yc - length / 2, x1, yc + length / 2
+        yw = (orr + 1) * s + gap if orr < r else orr * s - gap
+        y0, y1 = (yw, yw + depth) if orr < r else (yw - depth, yw)
+        return xc - length / 2, y0, xc + length / 2, y1
+
+    def _interior(self, length: float, depth: float):
+        k = self.room_cells[self.rng.integers(self.room_cells.size)]
+        r, c = np.unravel_index(k, self.free.shape)
+        lx, ly = (length, depth) if self.rng.random() < 0.5 else (depth, length)
+        xc, yc = (c + 0.5) * self.s, (r + 0.5) * self.s
+        return xc - lx / 2, yc - ly / 2, xc + lx / 2, yc + ly / 2
+
+    def _candidate(self, kind: FurnitureKind) -> ClutterPiece | None:
+        u = self.rng.uniform
+        length, depth, height = u(*kind.length), u(*kind.depth), u(*kind.height)
+        box = self._against_wall(length, depth) if kind.against_wall else self._interior(length, depth)
+        return None if box is None else ClutterPiece(kind.name, kind.tall, *map(float, box), float(height))
+
+    def try_place(self, piece: ClutterPiece) -> bool:
+        rows, cols = footprint_cells(piece, self.s, self.free.shape)
+        if (piece.x0 < 0 or piece.y0 < 0 or rows.stop <= rows.start or cols.stop <= cols.start
+                or rows.stop * self.s < piece.y1 or cols.stop * self.s < piece.x1):
+            return False
+        pad = int(np.ceil(self.radius_px)) + 1
+        if not self.free[rows, cols].all() or self.taken[max(rows.start - 2, 0):rows.stop + 2,
+                                                         max(cols.start - 2, 0):cols.stop + 2].any():
+            return False
+        wr = slice(max(rows.start - pad, 0), min(rows.stop + pad, self.free.shape[0]))
+        wc = slice(max(cols.start - pad, 0), min(cols.stop + pad, self.free.shape[1]))
+        window = np.ones((wr.stop - wr.start, wc.stop - wc.start), bool)
+        window[rows.start - wr.start:rows.stop - wr.start, cols.start - wc.start:cols.stop - wc.start] = False
+        near = ndimage.distance_transform_edt(window) <= self.radius_px
+        trial = self.cspace.copy()
+        trial[wr, wc] &= ~near
+        if ndimage.label(trial)[1] != self.parts:
+            return False
+        self.cspace = trial
+        self.taken[rows, cols] = True
+        return True
+
+    def place(self) -> list[ClutterPiece]:
+        tall = [k for k in self.spec.kinds if k.tall]
+        low = [k for k in self.spec.kinds if not k.tall]
+        target = self.spec.density * self.free.sum() * self.s ** 2
+        pieces, area = [], 0.0
+        for _ in range(self.spec.attempts):
+            if area >= target or not self.room_cells.size:
+                break
+            group = tall if (tall and (not low or self.rng.random() < self.spec.tall_fraction)) else low
+            piece = self._candidate(group[self.rng.integers(len(group))])
+            if piece is not None and self.try_place(piece):
+                pieces.append(piece)
+                area += piece.area
+        return pieces
+
+
+def place_clutter(free: np.ndarray, meters_per_pixel: float, robot_radius: float,
+                  spec: ClutterSpec) -> list[ClutterPiece]:
+    """Seeded clutter for a floorplan at its true scale; every room stays reachable."""
+    if spec.density < 0:
+        raise FpreproError(f"clutter density must be >= 0, got {spec.density}")
+    if spec.density == 0 or not spec.kinds:
+        return []
+    s = check_scale(meters_per_pixel)
+    return _Placer(np.asarray(free, bool), s, robot_radius / s, spec, np.random.default_rng(spec.seed)).place()
+
+
+# ---------------------------------------------------------------- the pybullet world
+@dataclass
+class World:
+    """A pybullet DIRECT world built from a floorplan at its true scale.
+
+    Ground truth: only the simulator and the evaluator read ``meters_per_pixel``,
+    ``plan`` and ``clutter``.
+    """
+
+    client: BulletClient
+    plan: Floorplan
+    meters_per_pixel: float
+    wall_height: float
+    clutter: list[ClutterPiece]
+    wall_body: int
+    clutter_bodies: list[int]
+    floor_body: int
+    ceiling_body: int | None
+    triangles: int
+
+    @property
+    def obstacle_bodies(self) -> list[int]:
+        """Bodies a robot collides with (the floor and ceiling are not among them)."""
+        return [self.wall_body, *self.clutter_bodies]
+
+    @property
+    def extent(self) -> tuple[float, float]:
+        """World size ``(x, y)`` in metres."""
+        h, w = self.plan.shape
+        return (w * self.meters_per_pixel, h * self.meters_per_pixel)
+
+    def free_with_clutter(self) -> np.ndarray:
+        """The floorplan's free mask minus clutter footprints (pixels), the simulator's truth."""
+        return self.plan.free & ~clutter_mask(self.clutter, self.meters_per_pixel, self.plan.shape)
+
+    def close(self) -> None:
+        try:
+            self.client.disconnect()
+        except pb.error:
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _box(client: BulletClient, lo, hi, rgba=None) -> int:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    half = ((hi - lo) / 2).tolist()
+    col = client.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
+    vis = client.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba) if rgba else -1
+    return client.createMultiBody(0, col, vis, basePosition=((hi + lo) / 2).tolist())
+
+
+def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec | None = None,
+                wall_height: float = 2.6, ceiling: bool = True, robot_radius: float = 0.2,
+                pieces: list[ClutterPiece] | None = None) -> World:
+    """The pybullet world of ``plan`` at true scale ``meters_per_pixel`` with seeded clutter.
+
+    ``pieces`` overrides the seeded placement (for tests: a known table, a known shelf).
+    """
+    s = check_scale(meters_per_pixel)
+    if wall_height <= 0:
+        raise FpreproError(f"wall height must be positive, got {wall_height}")
+    if pieces is None:
+        pieces = place_clutter(plan.free, s, robot_radius, clutter) if clutter is not None else []
+    client = BulletClient(connection_mode=pb.DIRECT)
+    verts, tris = wall_mesh(pixels_to_meters(wall_segments(plan.free).reshape(-1, 2), s).reshape(-1, 4),
+                            wall_height)
+    col = client.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
+                                      flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
+    vis = client.createVisualShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
+                                   rgbaColor=WALL_RGBA)
+    walls = client.createMultiBody(0, col, vis)
+    w, h = plan.shape[1] * s, plan.shape[0] * s
+    floor = _box(client, (-1, -1, -FLOOR_THICKNESS), (w + 1, h + 1, 0), FLOOR_RGBA)
+    ceil = _box(client, (-1, -1, wall_height), (w + 1, h + 1, wall_height + FLOOR_THICKNESS)) if ceiling else None
+    bodies = [_box(client, (p.x0, p.y0, 0), (p.x1, p.y1, p.height), TALL_RGBA if p.tall else LOW_RGBA)
+              for p in pieces]
+    return World(client, plan, s, float(wall_height), list(pieces), walls, bodies, floor, ceil, int(tris.size // 3))
+
+
+def top_view(world: World, pixels: int = 512) -> np.ndarray:
+    """An RGB image ``(pixels, pixels, 3)`` of the world seen from straight above (pybullet's renderer).
+
+    Image axes follow the floorplan: column = +x, row = +y.  The ceiling has no
+    visual shape, so the camera sees the walls, the floor and the clutter.
+    """
+    w, h = world.extent
+    size = max(w, h)
+    dist = 10.0 * size
+    fov = float(np.degrees(2 * np.arctan(size / 2 / (dist - world.wall_height))))
+    c = world.client
+    view = c.computeViewMatrix([w / 2, h / 2, dist], [w / 2, h / 2, 0], [0, -1, 0])
+    proj = c.computeProjectionMatrixFOV(fov, 1.0, dist * 0.5, dist * 1.5)
+    img = c.getCameraImage(pixels, pixels, view, proj, renderer=pb.ER_TINY_RENDERER)[2]
+    rgb = np.asarray(img, np.uint8).reshape(pixels, pixels, 4)[..., :3]
+    return rgb[:, ::-1] if False else rgb
