@@ -36,3 +36,49 @@ def floorplan_scan_at_truth(plan: Floorplan, truth: GroundTruth, beams: int, cle
 def iou_with_floorplan(scan_m: Scan, plan: Floorplan, truth: GroundTruth, clearance=None) -> float:
     """IoU of a robot scan (metres, sensor frame) with the floorplan's virtual scan at the true pose."""
     return scan_iou(scan_m, ORIGIN, floorplan_scan_at_truth(plan, truth, scan_m.beams, clearance), ORIGIN)
+
+
+def evaluate_perception(plan: Floorplan, meters_per_pixel: float, poses: int = 10, seed: int = 0,
+                        clutter_density: float | None = None, env=None) -> dict:
+    """Build a cluttered world of ``plan`` at its true scale, perceive at ``poses`` seeded free poses.
+
+    Per pose: the IoU of the outer boundary and of the raw slice with the
+    floorplan's virtual scan at the true pose, and the size of the waypoint
+    subgraph of a fresh egocentric map after that one frame.
+    """
+    from dataclasses import replace
+
+    from fprepro.errors import FpreproError
+    from fprepro.floorplan.io import clearance
+    from fprepro.geometry import check_scale, pose_pixels_to_meters
+    from fprepro.perception.pipeline import Perception
+    from fprepro.sim.config import load_environment
+    from fprepro.sim.simulation import make_simulation, sample_free_poses
+
+    s = check_scale(meters_per_pixel)
+    if poses < 1:
+        raise FpreproError(f"--poses must be at least 1, got {poses}")
+    env = env or load_environment()
+    clutter = replace(env.default_clutter, seed=int(seed))
+    if clutter_density is not None:
+        if not 0 <= clutter_density < 1:
+            raise FpreproError(f"--clutter must be a share of the floor in [0, 1), got {clutter_density}")
+        clutter = replace(clutter, density=float(clutter_density))
+    rng = np.random.default_rng(seed)
+    cl = clearance(plan.free)
+    rows = []
+    with make_simulation(plan, s, None, clutter, seed, env) as sim:
+        for pose in sample_free_poses(sim.world, env.robot.radius, poses, rng):
+            sim.teleport(pose_pixels_to_meters(pose, s))
+            obs = sim.observe()
+            result = Perception.from_environment(env).step(obs)
+            truth = sim.ground_truth()
+            rows.append({"x_px": round(pose.x, 1), "y_px": round(pose.y, 1), "theta": round(pose.theta, 4),
+                         "iou_outer_boundary": round(iou_with_floorplan(result.outer_boundary, plan, truth, cl), 4),
+                         "iou_raw_slice": round(iou_with_floorplan(result.raw_slice, plan, truth, cl), 4),
+                         "waypoint_nodes": len(result.waypoints), "points": len(obs.cloud)})
+        pieces = len(sim.world.clutter)
+    mean = lambda k: round(float(np.mean([r[k] for r in rows])), 4)
+    return {"floorplan": plan.name, "clutter_pieces": pieces, "poses": rows,
+            "mean_iou_outer_boundary": mean("iou_outer_boundary"), "mean_iou_raw_slice": mean("iou_raw_slice"),
+            "mean_waypoint_nodes": mean("waypoint_nodes")}
