@@ -31,6 +31,7 @@ from skimage.morphology import skeletonize
 
 SEPARATION_MIN_SQ = 8.0   # nearest obstacles closer than 2*sqrt(2) px are the same wall
 SPUR_FACTOR = 1.2          # a dead end shorter than 1.2 x its clearance is a spur
+SPUR_KAPPA = 0.5           # ... or one whose two sides are mostly one wall (< ~30 degrees apart)
 KAPPA = 0.0               # optional angle criterion (|o_s - o_n| > kappa d); off: spurs are pruned later
 
 
@@ -283,19 +284,36 @@ def _four_degree(mask: np.ndarray) -> np.ndarray:
     return (p[:-2, 1:-1].astype(np.int8) + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]) * mask
 
 
-def prune_spurs(gvd: np.ndarray, distance: np.ndarray, min_length: float,
+def wide_angle(gvd: np.ndarray, dm: DistanceMap, kappa: float = SPUR_KAPPA) -> np.ndarray:
+    """GVD pixels whose nearest obstacles and a 4-neighbour's are far apart for
+    their clearance (``|o_s - o_n| > kappa d``): the two sides are different walls.
+    Along a spur that a staircase wall grows, they are two steps of one wall."""
+    rr, cc = np.nonzero(gvd)
+    pr, pc = rr + 1, cc + 1
+    best = np.zeros(rr.size)
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        sep = np.hypot(dm.near_r[pr, pc] - dm.near_r[pr + dr, pc + dc], dm.near_c[pr, pc] - dm.near_c[pr + dr, pc + dc])
+        best = np.maximum(best, sep)
+    out = np.zeros_like(gvd)
+    out[rr, cc] = best > kappa * np.maximum(dm.dist[pr, pc], 1.0)
+    return out
+
+
+def prune_spurs(gvd: np.ndarray, dm: DistanceMap, min_length: float,
                 spur_factor: float = SPUR_FACTOR) -> np.ndarray:
     """Remove dead-end spurs, whole branches at a time (vectorised).
 
     A dead-end branch (the pixels from a tip to the nearest junction) is a spur
     if it is shorter than ``min_length`` or than ``spur_factor`` times its
-    largest clearance: spurs that rough walls grow run straight from the GVD to
-    the wall (length ~ clearance), while a branch into a room corner is about
-    sqrt(2) times longer.  Repeated until no spur is left; branches between two
+    largest clearance (spurs that rough walls grow run straight to the wall,
+    length ~ clearance, while a branch into a room corner is about sqrt(2)
+    times longer), or if most of it is not :func:`wide_angle` (a staircase
+    wall's spur).  Repeated until no spur is left; branches between two
     junctions never have a tip, so they always stay.
     """
     g = np.pad(gvd, 1)
-    dist = np.pad(distance, 1)
+    dist = np.pad(dm.distance, 1)
+    wide = np.pad(wide_angle(gvd, dm), 1)
     for _ in range(8):
         rr, cc = np.nonzero(g)
         deg = g[rr - 1, cc].astype(np.int8) + g[rr + 1, cc] + g[rr, cc - 1] + g[rr, cc + 1]
@@ -311,7 +329,9 @@ def prune_spurs(gvd: np.ndarray, distance: np.ndarray, min_length: float,
         widest = np.zeros(n + 1)
         np.maximum.at(widest, lab, dist[rr, cc])
         widest = widest[1:]
-        spur = (tips > 0) & touches_junction & ((length < min_length) | (length < spur_factor * widest))
+        wide_share = np.bincount(lab, weights=wide[rr, cc], minlength=n + 1)[1:] / np.maximum(length, 1)
+        spur = (tips > 0) & touches_junction & ((length < min_length) | (length < spur_factor * widest)
+                                                | (wide_share < 0.5))
         if not spur.any():
             break
         gone = np.concatenate([[False], spur])[lab]
