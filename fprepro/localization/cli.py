@@ -1,0 +1,88 @@
+"""``python -m fprepro train`` and ``python -m fprepro eval-retrieval`` (paper III-C.1, IV-B.1).
+
+- ``train [--profile quick|full]``: the two training stages of III-C.1.  ``full``
+  writes the shipped encoder ``data/encoder.pt`` and its card
+  ``data/encoder_card.json`` (config, training-data hash, epoch times,
+  validation and evaluation-scene metrics, SHA-256); ``quick`` trains a tiny
+  model and writes it under ``results/encoders/`` (never over the shipped one).
+- ``eval-retrieval --floorplan IMAGE``: FTG of any floorplan image with node
+  embeddings from the shipped encoder, ``N`` random free poses, query scans
+  there with a random rotation, a scale factor in [0.5, 2] and seeded
+  furniture-like occlusions; prints top-1/5/10 accuracy.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from fprepro.errors import FpreproError
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("train", help="train the scan encoder: autoencoder + InfoNCE (paper III-C.1)",
+                       description="Train the modified ResNet-18 scan encoder: stage 1 autoencoder (L1), stage 2 "
+                                   "InfoNCE fine-tuning on IoU-labelled scan pairs (IV-B.1). The full profile "
+                                   "writes data/encoder.pt and data/encoder_card.json.")
+    p.add_argument("--profile", choices=("quick", "full"), default="quick",
+                   help="quick: tiny model, about a minute; full: the shipped encoder (default quick)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="folder for encoder.pt and encoder_card.json (default: data/ for full, "
+                        "results/encoders/ for quick)")
+    p.add_argument("--no-eval", action="store_true", help="skip the evaluation-scene metrics after training")
+    p.set_defaults(func=run_train)
+    e = sub.add_parser("eval-retrieval", help="top-K FTG node retrieval on a floorplan image (paper Fig. 10b)",
+                       description="Build the FTG of IMAGE with f_learn node embeddings from the shipped encoder, "
+                                   "make corrupted query scans (random rotation, scale 0.5-2, occlusions) at N "
+                                   "random free poses and report top-1, top-5 and top-10 accuracy (hit: the node "
+                                   "closest to the true position is among the top K by cosine similarity).")
+    e.add_argument("--floorplan", required=True, metavar="IMAGE", help="floorplan image (free space bright)")
+    e.add_argument("--queries", type=int, default=100, metavar="N", help="number of query poses (default 100)")
+    e.add_argument("--seed", type=int, default=0, metavar="S", help="seed of poses and corruptions (default 0)")
+    e.add_argument("--weights", default=None, metavar="PT", help="encoder weights (default data/encoder.pt)")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=run_eval_retrieval)
+
+
+def run_train(args) -> int:
+    from fprepro.localization.retrieval import evaluation_scene_metrics
+    from fprepro.localization.train import profile_config, save_encoder, train
+    from fprepro.paths import DATA, results_dir
+    config = profile_config(args.profile)
+    out = Path(args.out) if args.out else (DATA if args.profile == "full" else results_dir("encoders"))
+    tty = sys.stderr.isatty()
+    t0 = time.time()
+    result = train(config, progress=tty, log=lambda s: print(s, flush=True))
+    seconds = time.time() - t0
+    extra = {"profile": args.profile, "train_seconds": seconds}
+    weights, card = out / "encoder.pt", out / "encoder_card.json"
+    save_encoder(result, weights, card, extra)
+    if not args.no_eval:
+        from fprepro.localization.retrieval import TorchScanEncoder
+        extra["evaluation"] = evaluation_scene_metrics(TorchScanEncoder(result.encoder), progress=tty)
+        save_encoder(result, weights, card, extra)
+    print(f"trained the {args.profile} encoder in {seconds / 60:.1f} min "
+          f"(epochs: {', '.join(f'{s:.0f}' for s in result.epoch_seconds)} s) -> {weights}")
+    return 0
+
+
+def run_eval_retrieval(args) -> int:
+    from fprepro.floorplan.interpreter import interpret
+    from fprepro.floorplan.io import load_floorplan
+    from fprepro.localization.retrieval import WEIGHTS, evaluate_retrieval, load_encoder
+    if args.queries < 1:
+        raise FpreproError(f"--queries must be at least 1, got {args.queries}")
+    plan = load_floorplan(args.floorplan)
+    encoder = load_encoder(args.weights or WEIGHTS)
+    it = interpret(plan)
+    if it.graph.number_of_nodes() == 0:
+        raise FpreproError(f"{args.floorplan}: the plan gave no FTG nodes; check the image")
+    r = evaluate_retrieval(plan.free, it.graph, encoder, args.queries, args.seed, kmax=20)
+    r = {"queries": r["queries"], "nodes": r["nodes"], "top1": r["top1"], "top5": r["top5"], "top10": r["top10"]}
+    if args.json:
+        print(json.dumps(r))
+    else:
+        print(f"{plan.name}: {r['nodes']} FTG nodes, {r['queries']} queries: top-1 {r['top1']:.3f}, "
+              f"top-5 {r['top5']:.3f}, top-10 {r['top10']:.3f}")
+    return 0

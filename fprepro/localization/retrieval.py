@@ -1,0 +1,262 @@
+"""Top-K floorplan-node retrieval by learned geometric features (paper III-C.1, IV-B.1, Fig. 10).
+
+Every FTG node gets the attribute ``f_learn`` (Table I): the embedding of its
+virtual scan.  A query scan (the robot's outer boundary, or a corrupted virtual
+scan) is embedded the same way and the ``K`` nodes of highest cosine
+similarity ``s = f_query . f_learn`` are returned with their scores.  Top-K
+accuracy (Fig. 10(b)): a query is a hit when the node closest to the true
+position is among the top ``K``.
+
+Any encoder can be plugged in: it must satisfy :class:`SceneEncoder` -- a
+``dim`` attribute and ``embed_scans(scans) -> (n, dim)`` unit-norm float32
+rows, whatever the scans' unit, scale and orientation.  :class:`TorchScanEncoder`
+wraps the shipped network; :func:`load_encoder` loads it from ``data/`` and
+checks its SHA-256.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol, Sequence, runtime_checkable
+
+import numpy as np
+import torch
+
+from fprepro.errors import FpreproError
+from fprepro.paths import DATA
+from fprepro.scan import Scan, scan_image
+
+WEIGHTS = DATA / "encoder.pt"
+CARD = DATA / "encoder_card.json"
+
+
+@runtime_checkable
+class SceneEncoder(Protocol):
+    """What retrieval needs from an encoder."""
+
+    dim: int
+
+    def embed_scans(self, scans: Sequence[Scan]) -> np.ndarray:
+        """Unit-norm embeddings ``(len(scans), dim)`` float32."""
+
+
+class TorchScanEncoder:
+    """A :class:`fprepro.localization.model.ScanEncoder` as a :class:`SceneEncoder`."""
+
+    def __init__(self, model: torch.nn.Module, batch: int = 256):
+        self.model = model
+        self.size = int(model.config.size)
+        self.dim = int(model.config.embedding)
+        self.batch = batch
+
+    def embed_images(self, images: np.ndarray) -> np.ndarray:
+        was = self.model.training
+        self.model.eval()
+        out = []
+        with torch.no_grad():
+            for i in range(0, len(images), self.batch):
+                x = torch.from_numpy(np.ascontiguousarray(images[i:i + self.batch], np.float32))[:, None]
+                out.append(self.model(x).numpy())
+        self.model.train(was)
+        return np.concatenate(out) if out else np.zeros((0, self.dim), np.float32)
+
+    def embed_scans(self, scans: Sequence[Scan]) -> np.ndarray:
+        imgs = np.stack([scan_image(s, self.size).image for s in scans]) if len(scans) else \
+            np.zeros((0, self.size, self.size), np.float32)
+        return self.embed_images(imgs)
+
+
+def load_encoder(weights: Path | str = WEIGHTS, card: Path | str | None = None) -> TorchScanEncoder:
+    """The shipped encoder: ``torch.load(weights_only=True)`` after checking the card's SHA-256."""
+    from fprepro.localization.model import EncoderConfig, ScanEncoder
+    from fprepro.localization.train import sha256
+    weights = Path(weights)
+    card = Path(card) if card is not None else weights.with_name(weights.stem + "_card.json")
+    if not weights.exists():
+        raise FpreproError(f"encoder weights {weights} are missing; train them with "
+                           "'python -m fprepro train --profile full' (the kit never retrains silently)")
+    if not card.exists():
+        raise FpreproError(f"encoder card {card} is missing; it holds the config and SHA-256 of {weights.name}")
+    info = json.loads(card.read_text())
+    digest = sha256(weights)
+    if digest != info.get("sha256"):
+        raise FpreproError(f"encoder weights {weights} are corrupt: SHA-256 {digest[:12]}... does not match "
+                           f"the card's {str(info.get('sha256'))[:12]}...; restore the file from git")
+    try:
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+        model = ScanEncoder(EncoderConfig.from_dict(info["encoder"]))
+        model.load_state_dict(state)
+    except Exception as err:  # a file that matches its hash but does not load is still a clear error
+        raise FpreproError(f"encoder weights {weights} do not load: {err}") from err
+    model.eval()
+    return TorchScanEncoder(model)
+
+
+# --------------------------------------------------------------------------- FTG node embeddings
+
+def node_positions(graph) -> tuple[list, np.ndarray]:
+    """Node ids and their ``(x, y)`` px of an FTG graph."""
+    nodes = list(graph.nodes)
+    xy = np.array([[graph.nodes[n]["x"], graph.nodes[n]["y"]] for n in nodes], float).reshape(-1, 2)
+    return nodes, xy
+
+
+def node_scans(free: np.ndarray, xy: np.ndarray, beams: int = 360) -> list[Scan]:
+    """Virtual scans (heading 0) at node positions."""
+    from fprepro.floorplan.raycast import virtual_scans
+    return virtual_scans(free, xy, beams)
+
+
+def add_node_embeddings(ftg, free: np.ndarray, encoder: SceneEncoder, beams: int = 360) -> np.ndarray:
+    """Set ``f_learn`` on every FTG node (its virtual scan's embedding); return the ``(n, dim)`` matrix."""
+    import networkx as nx
+    graph = ftg if isinstance(ftg, nx.Graph) else ftg.graph
+    nodes, xy = node_positions(graph)
+    if not nodes:
+        raise FpreproError("the FTG has no nodes to embed")
+    emb = encoder.embed_scans(node_scans(free, xy, beams))
+    for n, e in zip(nodes, emb):
+        graph.nodes[n]["f_learn"] = e
+    return emb
+
+
+@dataclass(frozen=True)
+class NodeIndex:
+    """Node ids, positions and ``f_learn`` embeddings, ready for ranking."""
+
+    nodes: list
+    xy: np.ndarray
+    embeddings: np.ndarray
+
+    @staticmethod
+    def from_graph(graph) -> "NodeIndex":
+        nodes, xy = node_positions(graph)
+        missing = [n for n in nodes if "f_learn" not in graph.nodes[n]]
+        if missing:
+            raise FpreproError(f"{len(missing)} FTG nodes have no f_learn; call add_node_embeddings first")
+        return NodeIndex(nodes, xy, np.stack([graph.nodes[n]["f_learn"] for n in nodes]).astype(np.float32))
+
+    def rank(self, query: np.ndarray, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (into ``nodes``) and cosine scores of the top ``k`` nodes for each query row."""
+        q = np.atleast_2d(query)
+        s = q @ self.embeddings.T
+        k = s.shape[1] if k is None else min(k, s.shape[1])
+        part = np.argpartition(-s, k - 1, axis=1)[:, :k] if k < s.shape[1] else np.tile(np.arange(s.shape[1]), (len(q), 1))
+        ps = np.take_along_axis(s, part, 1)
+        order = np.argsort(-ps, axis=1, kind="stable")
+        idx = np.take_along_axis(part, order, 1)
+        return idx, np.take_along_axis(s, idx, 1)
+
+
+def retrieve(graph, query: Scan, encoder: SceneEncoder, k: int = 10) -> list[tuple[object, float]]:
+    """The top-``k`` FTG nodes for one query scan, as ``(node, cosine score)`` best first."""
+    index = NodeIndex.from_graph(graph)
+    idx, score = index.rank(encoder.embed_scans([query]), k)
+    return [(index.nodes[i], float(s)) for i, s in zip(idx[0], score[0])]
+
+
+def topk_hits(index: NodeIndex, query_emb: np.ndarray, true_xy: np.ndarray, kmax: int = 20) -> np.ndarray:
+    """``(n_queries, kmax)`` bool: the node closest to the true position is within the top ``K`` (K=1..kmax)."""
+    d = np.linalg.norm(true_xy[:, None, :] - index.xy[None, :, :], axis=2)
+    closest = np.argmin(d, axis=1)
+    s = query_emb @ index.embeddings.T
+    rank = (s > s[np.arange(len(s)), closest][:, None]).sum(1)        # 0 = best
+    return rank[:, None] < np.arange(1, kmax + 1)[None, :]
+
+
+# --------------------------------------------------------------------------- queries
+
+def corrupted_queries(free: np.ndarray, n: int, seed: int, corruption=None, min_clearance_px: float = 2.0,
+                      beams: int = 360) -> tuple[np.ndarray, list[Scan]]:
+    """``n`` random free true positions and corrupted query scans there (rotation, scale 0.5-2, occlusion, crop)."""
+    from fprepro.floorplan.io import clearance
+    from fprepro.floorplan.raycast import virtual_ranges
+    from fprepro.localization.dataset import CorruptionConfig, corrupt_ranges, sample_free_points
+    rng = np.random.default_rng(seed)
+    clear = clearance(free)
+    xy = sample_free_points(free, n, rng, min_clearance_px, clear)
+    max_range = float(np.hypot(*free.shape))
+    r = virtual_ranges(free, xy, beams, max_range, clear)
+    rc, hit, cmax = corrupt_ranges(r, max_range, rng, corruption or CorruptionConfig())
+    return xy, [Scan(rc[i], float(cmax[i]), "px", 0.0, hit[i]) for i in range(n)]
+
+
+def evaluate_retrieval(free: np.ndarray, graph, encoder: SceneEncoder, queries: int = 200, seed: int = 0,
+                       kmax: int = 20, observations=None) -> dict:
+    """Top-K accuracy (K = 1..kmax) on one plan. ``observations``: ``(true_xy, scans)``; default corrupted virtual scans."""
+    if "f_learn" not in graph.nodes[next(iter(graph.nodes))]:
+        add_node_embeddings(graph, free, encoder)
+    index = NodeIndex.from_graph(graph)
+    xy, scans = observations if observations is not None else corrupted_queries(free, queries, seed)
+    hits = topk_hits(index, encoder.embed_scans(scans), np.asarray(xy, float), kmax)
+    acc = hits.mean(0)
+    return {"queries": int(len(scans)), "nodes": int(len(index.nodes)),
+            "topk": [float(a) for a in acc], "top1": float(acc[0]), "top5": float(acc[min(4, kmax - 1)]),
+            "top10": float(acc[min(9, kmax - 1)])}
+
+
+# --------------------------------------------------------------------------- validation during training
+
+def _farthest_points(xy: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    k = min(k, len(xy))
+    chosen = [int(rng.integers(len(xy)))]
+    d = np.linalg.norm(xy - xy[chosen[0]], axis=1)
+    for _ in range(k - 1):
+        i = int(np.argmax(d))
+        chosen.append(i)
+        d = np.minimum(d, np.linalg.norm(xy - xy[i], axis=1))
+    return np.array(chosen)
+
+
+def validation_metrics(encoder: TorchScanEncoder, plans, config, seed: int = 0, references: int = 80) -> dict:
+    """On validation plans: cosine similarity of positive / negative pairs (clean vs corrupted view),
+    their ROC AUC, and a retrieval proxy -- top-1/5/10 with ``references`` farthest-point scan
+    positions standing in for nodes and the other scans as corrupted queries."""
+    from fprepro.localization.dataset import corrupt_ranges, render
+    rng = np.random.default_rng(seed + 7)
+    size = encoder.size
+    pos, neg, hits = [], [], []
+    for p in plans:
+        clean = encoder.embed_images(render(p.ranges, p.max_range, None, size))
+        r, hit, cmax = corrupt_ranges(p.ranges, p.max_range, rng, config.corruption)
+        noisy = encoder.embed_images(render(r, cmax, hit, size))
+        lab = p.labels(config.dataset)
+        s = clean @ noisy.T
+        pos.append(s[lab == 1])
+        neg.append(s[lab == 0])
+        ref = _farthest_points(p.xy, references, rng)
+        qry = np.setdiff1d(np.arange(p.n), ref)
+        index = NodeIndex(list(ref), p.xy[ref], clean[ref])
+        hits.append(topk_hits(index, noisy[qry], p.xy[qry], 10))
+    pos, neg, hits = np.concatenate(pos), np.concatenate(neg), np.concatenate(hits)
+    return {"pos_mean": float(pos.mean()), "neg_mean": float(neg.mean()), "auc": roc_auc(pos, neg),
+            "proxy_top1": float(hits[:, 0].mean()), "proxy_top5": float(hits[:, 4].mean()),
+            "proxy_top10": float(hits[:, 9].mean())}
+
+
+def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
+    """Probability that a random positive scores above a random negative (ties count half)."""
+    if pos.size == 0 or neg.size == 0:
+        return float("nan")
+    allv = np.concatenate([pos, neg])
+    from scipy.stats import rankdata
+    ranks = rankdata(allv)
+    return float((ranks[:pos.size].sum() - pos.size * (pos.size + 1) / 2) / (pos.size * neg.size))
+
+
+# --------------------------------------------------------------------------- evaluation scenes (Fig. 10)
+
+def evaluation_scene_metrics(encoder: SceneEncoder, scenes: Sequence[str] = ("hm3d_1", "hm3d_5", "hm3d_9"),
+                             queries: int = 300, seed: int = 0, kmax: int = 20, progress: bool = False) -> dict:
+    """Top-K curves (K = 1..kmax) on the evaluation scenes with corrupted virtual-scan queries."""
+    from tqdm.auto import tqdm
+    from fprepro.floorplan.hm3d import load_hm3d
+    from fprepro.floorplan.interpreter import interpret
+    out = {"observations": "virtual scans at random free poses with rotation, scale 0.5-2, occlusions, crops",
+           "scenes": {}}
+    for i, name in enumerate(tqdm(scenes, desc="evaluation scenes", disable=not progress)):
+        plan = load_hm3d(name)
+        it = interpret(plan)
+        out["scenes"][name] = evaluate_retrieval(plan.free, it.graph, encoder, queries, seed + i, kmax)
+    return out
