@@ -37,11 +37,23 @@ class WaypointSubgraph:
         return self.graph.number_of_nodes()
 
 
-def largest_component(g: nx.Graph) -> nx.Graph:
-    """The largest connected subgraph (isolated nodes and small pieces removed)."""
+def largest_component(g: nx.Graph, centre: tuple[float, float] | None = None) -> nx.Graph:
+    """The largest connected subgraph (isolated nodes and small pieces removed).
+
+    Largest means most nodes; ties go to the larger total edge length, then to
+    the piece with a node nearest ``centre`` (the robot, at the map centre).
+    """
     if g.number_of_nodes() == 0:
         return g.copy()
-    keep = max(nx.connected_components(g), key=len)
+
+    def size(nodes):
+        sub = g.subgraph(nodes)
+        near = 0.0
+        if centre is not None:
+            near = -min(np.hypot(g.nodes[n]["x"] - centre[0], g.nodes[n]["y"] - centre[1]) for n in nodes)
+        return (len(nodes), sum(d.get("length", 0.0) for *_, d in sub.edges(data=True)), near)
+
+    keep = max(nx.connected_components(g), key=size)
     return g.subgraph(keep).copy()
 
 
@@ -62,5 +74,6 @@ def waypoint_subgraph(flat: FlatMap, prune_radius_m: float = 0.8) -> WaypointSub
     if not free.any():
         return WaypointSubgraph(nx.Graph(), np.zeros_like(free), flat)
     ftg = extract_ftg(free, prune_radius=prune_radius_m / flat.cell)
-    g = largest_component(ftg.graph)
+    rows, cols = free.shape
+    g = largest_component(ftg.graph, (cols / 2.0, rows / 2.0))
     return WaypointSubgraph(to_metres(g, flat), ftg.gvd, flat)

@@ -1,0 +1,199 @@
+"""Known-answer tests of perception (paper III-B): egocentric map, waypoints, outer boundary."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fprepro.floorplan.io import Floorplan
+from fprepro.geometry import Pose2D
+from fprepro.perception.boundary import outer_boundary, raw_slice
+from fprepro.perception.occupancy import FREE, OCCUPIED, UNKNOWN, EgocentricMap, FlatMap, shifted
+from fprepro.perception.pipeline import Perception
+from fprepro.perception.waypoints import waypoint_subgraph
+from fprepro.scan import Scan, scan_image
+from fprepro.sim.config import PerceptionSpec, load_environment
+from fprepro.sim.lidar import Lidar
+from fprepro.sim.observation import PointCloud
+from fprepro.sim.world import ClutterPiece, build_world
+
+SPEC = PerceptionSpec(cell=0.1, size_xy=8.0, size_z=2.0)
+
+
+def cloud_of(points_sensor, sensor_height=0.55):
+    p = np.asarray(points_sensor, np.float32)
+    return PointCloud(p, np.zeros(len(p), np.int16), np.zeros(len(p), np.int16), np.zeros(1), 1800,
+                      sensor_height, 100.0)
+
+
+def wall_points(x_wall, odom: Pose2D, sensor_height=0.55):
+    """Points on the plane x = x_wall (odometry frame), y in [-1, 1], z in [0.15, 0.55], in the sensor frame."""
+    y, z = np.meshgrid(np.linspace(-1, 1, 41), np.linspace(0.15, 0.55, 9))
+    w = np.stack([np.full(y.size, x_wall), y.ravel(), z.ravel()], 1)
+    c, s = np.cos(odom.theta), np.sin(odom.theta)
+    d = w[:, :2] - [odom.x, odom.y]
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], w[:, 2] - sensor_height], 1)
+
+
+def occupied_x(m: EgocentricMap):
+    """Odometry x (cell centres) of the occupied columns of the flattened map."""
+    f = m.flatten()
+    rows, cols = np.nonzero(f.occupied)
+    return f.cell_to_odom(np.stack([cols + 0.5, rows + 0.5], 1))[:, 0]
+
+
+def test_map_marks_free_along_rays_and_occupied_at_the_end_clamped():
+    m = EgocentricMap(SPEC, (0.1, 0.6))
+    odom = Pose2D(0.0, 0.0, 0.0)
+    for _ in range(20):
+        m.update(cloud_of(wall_points(2.05, odom)), odom)
+    f = m.flatten()
+    assert np.allclose(occupied_x(m), 2.05)
+    row = int(np.floor((0.0 - f.origin[1]) / f.cell))
+    col_wall = int(np.floor((2.05 - f.origin[0]) / f.cell))
+    assert (f.state[row, col_wall - 15:col_wall] == FREE).all()      # between sensor and wall
+    assert (f.state[row, col_wall + 1:] == UNKNOWN).all()            # behind the wall
+    assert m.log_odds.max() == pytest.approx(SPEC.log_odds_max)
+    assert m.log_odds.min() == pytest.approx(SPEC.log_odds_min)
+
+
+def test_wall_cell_keeps_its_world_position_when_the_map_shifts():
+    m = EgocentricMap(SPEC, (0.1, 0.6))
+    a = Pose2D(0.0, 0.0, 0.0)
+    m.update(cloud_of(wall_points(2.05, a)), a)
+    before = occupied_x(m)
+    b = Pose2D(0.73, 0.41, 0.5)                    # 7 and 4 cells: the data shifts
+    shift = m.recentre(np.array([b.x, b.y]))
+    assert tuple(shift) == (7, 4)
+    assert np.allclose(occupied_x(m), before)     # same odometry position after the shift
+    assert (m.log_odds[-7:] == 0).all() and (m.log_odds[:, -4:] == 0).all()   # new border unknown
+    m.update(cloud_of(wall_points(2.05, b)), b)   # seen again from the new pose: the same cells
+    assert np.allclose(np.unique(occupied_x(m)), 2.05)
+
+
+def test_shift_moves_data_by_whole_cells():
+    g = np.arange(5 * 4 * 2, dtype=np.float32).reshape(5, 4, 2)
+    s = shifted(g, 2, -1)
+    assert (s[:3, 1:] == g[2:, :3]).all() and (s[3:] == 0).all() and (s[:, :1] == 0).all()
+
+
+def blocks_flat():
+    """A free 7 m x 5 m hall with four blocks: a 3 x 3 grid of GVD junctions, and an isolated patch."""
+    state = np.full((60, 80), OCCUPIED, np.uint8)
+    state[5:55, 5:75] = FREE
+    for r, c in ((15, 15), (15, 45), (35, 15), (35, 45)):
+        state[r:r + 10, c:c + 20] = OCCUPIED
+    state[1:4, 1:4] = FREE                        # an isolated patch, cut off by a wall
+    return FlatMap(state, (-4.0, -3.0), 0.1)      # cell (40, 30) is at (0, 0) m
+
+
+def test_waypoint_subgraph_is_the_largest_connected_part_in_metres():
+    import networkx as nx
+    wp = waypoint_subgraph(blocks_flat(), prune_radius_m=0.8)
+    g = wp.graph
+    assert nx.is_connected(g) and g.number_of_nodes() >= 9 and g.number_of_edges() >= 12
+    xy = wp.node_xy()
+    assert np.hypot(*xy[np.argmin(np.hypot(xy[:, 0], xy[:, 1]))]) < 0.15    # the centre junction at (0, 0) m
+    assert (xy[:, 0] > -3.5).all() and (xy[:, 1] > -2.5).all()             # nothing from the patch
+    assert (np.abs(xy[:, 0]) < 3.5).all() and (np.abs(xy[:, 1]) < 2.5).all()  # all inside the hall
+    lengths = [d["length"] for *_, d in g.edges(data=True)]
+    assert all(1.0 < l < 4.0 for l in lengths)    # junction spacing 2.0-3.0 m, in metres
+
+
+def test_ties_between_pieces_go_to_the_robot_side():
+    state = np.full((40, 40), OCCUPIED, np.uint8)
+    state[2:8, 2:8] = FREE                        # a patch in a corner
+    state[17:23, 17:23] = FREE                    # the same patch at the robot (centre)
+    wp = waypoint_subgraph(FlatMap(state, (-2.0, -2.0), 0.1))
+    assert len(wp) == 1 and np.hypot(*wp.node_xy()[0]) < 0.2
+
+
+def test_waypoints_use_the_floorplan_gvd_code():
+    import fprepro.perception.waypoints as w
+    from fprepro.floorplan import ftg
+    assert w.extract_ftg is ftg.extract_ftg
+
+
+def room_with_table_and_shelf(table_height=0.8):
+    """An 8 m x 6 m room; a low table 1.5 m ahead (+x) of the robot, a tall shelf 3.3 m behind (-x)."""
+    plan = Floorplan(np.ones((300, 400), bool), "room")
+    table = ClutterPiece("table", False, 5.5, 2.5, 6.3, 3.5, table_height)
+    shelf = ClutterPiece("shelf", True, 0.3, 2.4, 0.7, 3.6, 1.9)
+    return build_world(plan, 0.02, wall_height=2.6, pieces=[table, shelf])
+
+
+def test_outer_boundary_sees_over_a_low_table_but_not_past_a_tall_shelf():
+    env = load_environment()
+    with room_with_table_and_shelf() as world:
+        cloud = Lidar(env.lidar).scan(world.client, Pose2D(4.0, 3.0, 0.0), env.robot.sensor_height, noise=False)
+    ob = outer_boundary(cloud, 360, env.perception.boundary_min_height, env.perception.boundary_max_height)
+    rs = raw_slice(cloud, 360, env.perception.slice_max_elevation_deg)
+    assert isinstance(ob, Scan) and ob.unit == "m" and ob.beams == 360 and ob.hit.all()
+    assert ob.ranges[0] == pytest.approx(4.0, abs=0.03)      # the wall at x = 8 m behind the table
+    assert rs.ranges[0] == pytest.approx(1.5, abs=0.03)      # the slice stops at the table
+    assert ob.ranges[180] == pytest.approx(3.3, abs=0.03)    # the shelf front at x = 0.7 m, not the wall
+    assert ob.ranges[90] == pytest.approx(3.0, abs=0.03)     # side wall
+    assert scan_image(ob).image.shape == (128, 128)
+
+
+def test_outer_boundary_leaves_out_ground_returns():
+    pts = [[5.0, 0.0, -0.55], [1.0, 0.0, -0.2]]              # a floor return 5 m out, a wall at 1 m
+    ob = outer_boundary(cloud_of(pts), 360, 0.15, 2.2)
+    assert ob.hit[0] and ob.ranges[0] == pytest.approx(1.0) and ob.hit.sum() == 1
+    assert ob.ranges[180] == pytest.approx(1.0)              # empty bins take interpolated ranges
+
+
+def test_no_scale_in_robot_side_code():
+    root = Path(__file__).resolve().parent.parent / "fprepro" / "perception"
+    for f in root.glob("*.py"):
+        text = f.read_text()
+        assert "meters_per_pixel" not in text and "true_scale" not in text, f.name
+
+
+def test_perception_step_on_a_simulated_frame():
+    env = load_environment()
+    from fprepro.sim.simulation import make_simulation
+    plan = Floorplan(np.ones((300, 400), bool), "room")
+    with make_simulation(plan, 0.02, Pose2D(200, 150, 0), env=env, pieces=[]) as sim:
+        per = Perception.from_environment(env)
+        res = per.step(sim.observe())
+        sim.command(0.5, 0.0)
+        res2 = per.step(sim.observe())
+    assert res.outer_boundary.ranges.min() == pytest.approx(3.0, abs=0.1)
+    assert len(res2.waypoints) >= 1 and res2.odom.x > 0.03
+    assert res2.flat.free.sum() > 1000
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "fprepro", *map(str, args)], capture_output=True, text=True)
+
+
+def test_perceive_cli_json_and_bad_arguments(tmp_path):
+    import cv2
+    img = np.full((150, 200), 255, np.uint8)
+    cv2.rectangle(img, (0, 0), (199, 149), 0, 3)
+    cv2.line(img, (100, 0), (100, 100), 0, 3)
+    path = tmp_path / "flat.png"
+    cv2.imwrite(str(path), img)
+    p = run_cli("perceive", "--floorplan", path, "--meters-per-pixel", "0.04", "--poses", "2", "--json")
+    assert p.returncode == 0, p.stderr
+    import json
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert {"poses", "mean_iou_outer_boundary", "mean_iou_raw_slice", "mean_waypoint_nodes"} <= set(r)
+    assert len(r["poses"]) == 2 and 0 < r["mean_iou_outer_boundary"] <= 1
+    for bad in (["--meters-per-pixel", "0"], ["--meters-per-pixel", "-1"]):
+        p = run_cli("perceive", "--floorplan", path, *bad)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+    (tmp_path / "x.png").write_text("not an image")
+    p = run_cli("perceive", "--floorplan", tmp_path / "x.png", "--meters-per-pixel", "0.03")
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_bench_reports_its_keys():
+    p = run_cli("bench", "perception", "--repeats", "1", "--json")
+    assert p.returncode == 0, p.stderr
+    import json
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert {"rays", "lidar_frame_s", "occupancy_update_s", "waypoints_s", "outer_boundary_s", "step_s"} <= set(r)
+    assert r["rays"] == 28_800

@@ -1,0 +1,156 @@
+"""Known-answer tests of the simulated world, the LiDAR and the robot (paper IV)."""
+import numpy as np
+import pybullet as pb
+import pytest
+from scipy import ndimage
+
+from fprepro.floorplan.io import Floorplan
+from fprepro.geometry import Pose2D
+from fprepro.sim.config import LidarSpec, OdometryNoise, load_environment
+from fprepro.sim.lidar import MAX_BATCH, Lidar, cast_batch
+from fprepro.sim.robot import Robot, sample_odometry
+from fprepro.sim.world import ClutterPiece, build_world, configuration_space, place_clutter, wall_segments
+
+S = 0.02                       # metres per pixel of the test rooms
+W_PX, H_PX = 300, 200          # a 6 m x 4 m room; the image border is its wall
+WALL_H = 2.5
+
+
+def box_room(pieces=(), ceiling=True):
+    plan = Floorplan(np.ones((H_PX, W_PX), bool), "box")
+    return build_world(plan, S, wall_height=WALL_H, ceiling=ceiling, pieces=list(pieces))
+
+
+def analytic_ranges(origin, dirs, lo, hi):
+    """Distance from ``origin`` inside the box ``[lo, hi]`` to its faces along ``dirs``."""
+    with np.errstate(divide="ignore"):
+        t = np.where(dirs > 0, (hi - origin) / dirs, (lo - origin) / dirs)
+    return np.min(np.where(np.isfinite(t) & (t > 0), t, np.inf), axis=1)
+
+
+def test_wall_segments_merge_runs():
+    free = np.ones((5, 7), bool)
+    free[2, 1:6] = False                      # a 5-pixel bar
+    seg = wall_segments(free)
+    inner = seg[(seg[:, 0] > 0) & (seg[:, 0] < 7) & (seg[:, 1] > 0) & (seg[:, 1] < 5)
+                & (seg[:, 2] < 7) & (seg[:, 3] < 5)]
+    lengths = sorted(np.hypot(inner[:, 2] - inner[:, 0], inner[:, 3] - inner[:, 1]))
+    assert lengths == [1, 1, 5, 5]            # 4 faces, not 12 per-pixel edges
+    assert len(seg) == 4 + 4                  # plus the image border, one face per side
+
+
+def test_lidar_box_room_matches_analytic_ranges():
+    env = load_environment()
+    with box_room() as world:
+        lidar = Lidar(env.lidar)
+        pose = Pose2D(2.3, 1.7, 0.4)
+        cloud = lidar.scan(world.client, pose, 0.55, noise=False)
+        assert len(cloud) == env.lidar.rays == 28_800          # a sealed room: every ray returns
+        c, s = np.cos(pose.theta), np.sin(pose.theta)
+        d = lidar.directions @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+        expect = analytic_ranges(np.array([pose.x, pose.y, 0.55]), d, np.zeros(3),
+                                 np.array([W_PX * S, H_PX * S, WALL_H]))
+        got = np.linalg.norm(cloud.points, axis=1)
+        assert np.abs(got - expect[cloud.ring.astype(int) * env.lidar.azimuth_steps + cloud.azimuth]).max() < 0.01
+        assert set(np.unique(cloud.ring)) == set(range(16))
+
+
+def test_full_frame_gives_one_result_per_ray_in_chunks():
+    env = load_environment()
+    with box_room() as world:
+        lidar = Lidar(env.lidar)
+        start, end = lidar.world_rays(Pose2D(3, 2, 0), 0.55)
+        assert start.shape[0] == 28_800 > MAX_BATCH
+        frac, body = cast_batch(world.client, start, end)
+        assert frac.shape == (28_800,) and (body >= 0).all()
+        assert MAX_BATCH < pb.MAX_RAY_INTERSECTION_BATCH_SIZE
+
+
+def test_range_noise_has_the_configured_sigma():
+    spec = LidarSpec(range_noise_sigma=0.03, azimuth_steps=360)
+    with box_room() as world:
+        lidar = Lidar(spec, np.random.default_rng(1))
+        clean = np.linalg.norm(lidar.scan(world.client, Pose2D(3, 2, 0), 0.55, noise=False).points, axis=1)
+        noisy = np.linalg.norm(lidar.scan(world.client, Pose2D(3, 2, 0), 0.55).points, axis=1)
+        assert abs(np.std(noisy - clean) - 0.03) < 0.003
+
+
+def test_robot_cannot_pass_through_a_wall():
+    free = np.ones((H_PX, W_PX), bool)
+    free[:, 150] = False                      # a 2 cm thin wall across the room at x = 3.00-3.02 m
+    env = load_environment()
+    with build_world(Floorplan(free, "wall"), S, wall_height=WALL_H, pieces=[]) as world:
+        robot = Robot(world, env.robot, Pose2D(2.0, 2.0, 0.0), OdometryNoise(0, 0, 0, 0))
+        results = [robot.move(1.0, 0.0, 0.1) for _ in range(30)]
+        assert results[-1].collided and results[-1].completed == 0
+        assert 3.0 - env.robot.radius - env.robot.max_step <= robot.pose.x <= 3.0 - env.robot.radius + 1e-9
+        robot.pose = Pose2D(2.0, 2.0, 0.0)
+        robot.move(20.0, 0.0, 1.0)            # one 20 m command: sub-stepped, no tunnelling
+        assert robot.pose.x <= 3.0 - env.robot.radius + 1e-9
+
+
+def test_robot_stops_at_clutter():
+    env = load_environment()
+    table = ClutterPiece("table", False, 4.0, 1.5, 5.0, 2.5, 0.75)
+    with box_room([table]) as world:
+        robot = Robot(world, env.robot, Pose2D(2.0, 2.0, 0.0), OdometryNoise(0, 0, 0, 0))
+        for _ in range(40):
+            robot.move(1.0, 0.0, 0.1)
+        assert 4.0 - env.robot.radius - env.robot.max_step <= robot.pose.x <= 4.0 - env.robot.radius + 1e-9  # touching at most
+
+
+def test_odometry_without_noise_is_exact_and_with_noise_is_seeded():
+    env = load_environment()
+    with box_room() as world:
+        robot = Robot(world, env.robot, Pose2D(1.0, 1.0, 0.3), OdometryNoise(0, 0, 0, 0))
+        robot.move(0.5, 0.4, 1.0)
+        inc = robot.take_odometry()
+        from fprepro.sim.observation import compose
+        est = compose(Pose2D(1.0, 1.0, 0.3), inc.delta)
+        assert np.allclose(est.as_array(), robot.pose.as_array(), atol=1e-9)
+    true = Pose2D(0.5, 0.05, 0.2)
+    a = [sample_odometry(true, env.odometry, np.random.default_rng(3)) for _ in range(2)]
+    assert a[0] == a[1] and a[0] != true
+    many = np.array([sample_odometry(true, env.odometry, np.random.default_rng(k)).as_array() for k in range(400)])
+    assert np.allclose(many.mean(0), true.as_array(), atol=0.02)
+
+
+def test_clutter_keeps_every_room_reachable_and_is_seeded():
+    env = load_environment()
+    scene = env.scene("gen_3")
+    from fprepro.sim.config import floorplan_for
+    plan = floorplan_for(scene)
+    s = scene.true_meters_per_pixel
+    pieces = place_clutter(plan.free, s, env.robot.radius, scene.clutter)
+    again = place_clutter(plan.free, s, env.robot.radius, scene.clutter)
+    assert pieces == again and len(pieces) >= 5
+    assert {p.tall for p in pieces} == {True, False}
+    for p in pieces:
+        assert (1.6 <= p.height <= 2.0) if p.tall else (0.4 <= p.height <= 0.9)
+    from fprepro.sim.world import clutter_mask
+    r = env.robot.radius / s
+    before = ndimage.label(configuration_space(plan.free, r))[1]
+    after = ndimage.label(configuration_space(plan.free & ~clutter_mask(pieces, s, plan.shape), r))[1]
+    assert after == before
+    area = sum(p.area for p in pieces) / (plan.free.sum() * s * s)
+    assert scene.clutter.density <= area < scene.clutter.density + 0.05
+
+
+def test_catalogue_declares_the_evaluation_scenes_and_vlp16():
+    env = load_environment()
+    assert {env.scene(n).paper_scene for n in env.evaluation_scenes} == {9, 48, 569}
+    assert env.evaluation_scenes == ["hm3d_1", "hm3d_5", "hm3d_9"]
+    l = env.lidar
+    assert (l.rings, l.azimuth_steps, l.rate_hz, l.max_range) == (16, 1800, 10.0, 100.0)
+    assert np.allclose(np.rad2deg(l.elevations())[[0, -1]], [-15, 15])
+    assert sum(not s.evaluation for s in env.scenes.values()) >= 3
+
+
+@pytest.mark.parametrize("name", ["hm3d_1", "hm3d_5", "hm3d_9"])
+def test_catalogue_start_poses_are_free(name):
+    from fprepro.sim.simulation import scene_simulation
+    env = load_environment()
+    for k in range(len(env.scene(name).start_poses)):
+        with scene_simulation(name, start_index=k, env=env) as sim:
+            assert not sim.robot.collides(sim.robot.pose)
+            assert sim.world.clutter
