@@ -26,7 +26,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
 from skimage.morphology import skeletonize
 
 SEPARATION_MIN_SQ = 8.0   # nearest obstacles closer than 2*sqrt(2) px are the same wall
@@ -215,73 +216,46 @@ def one_pixel_gvd(voronoi: np.ndarray, free: np.ndarray, distance: np.ndarray) -
 
     Thinning (skimage) leaves 8-connected lines; each diagonal-only step gets the
     bridging cell (of the two) with the larger clearance, so the 4-neighbourhood
-    criterion of the paper sees the lines as connected.
+    criterion of the paper sees the lines as connected.  Vectorised over the
+    skeleton's pixels.
     """
-    skel = skeletonize(voronoi & free)
-    out = skel.copy()
+    skel = np.pad(skeletonize(voronoi & free), 1)
+    clear = np.pad(np.where(free, distance, 0.0), 1)
+    rr, cc = np.nonzero(skel)
     for dc in (1, -1):
-        a = skel[:-1, :-1] if dc == 1 else skel[:-1, 1:]
-        b = skel[1:, 1:] if dc == 1 else skel[1:, :-1]
-        if dc == 1:
-            side1, side2 = skel[1:, :-1], skel[:-1, 1:]      # (r+1, c), (r, c+1)
-            d1, d2 = distance[1:, :-1] * free[1:, :-1], distance[:-1, 1:] * free[:-1, 1:]
-        else:
-            side1, side2 = skel[1:, 1:], skel[:-1, :-1]      # (r+1, c+1), (r, c)
-            d1, d2 = distance[1:, 1:] * free[1:, 1:], distance[:-1, :-1] * free[:-1, :-1]
-        need = a & b & ~side1 & ~side2 & ((d1 > 0) | (d2 > 0))
-        pick1 = need & (d1 >= d2)
-        pick2 = need & ~pick1
-        if dc == 1:
-            out[1:, :-1] |= pick1
-            out[:-1, 1:] |= pick2
-        else:
-            out[1:, 1:] |= pick1
-            out[:-1, :-1] |= pick2
-    return _open_blocks(out & free)
+        diag = skel[rr + 1, cc + dc] & ~skel[rr + 1, cc] & ~skel[rr, cc + dc]
+        r, c = rr[diag], cc[diag]
+        d1, d2 = clear[r + 1, c], clear[r, c + dc]
+        first = d1 >= d2
+        skel[r[first] + 1, c[first]] = True
+        skel[r[~first], c[~first] + dc] = True
+    return _open_blocks(skel[1:-1, 1:-1] & free)
 
 
 def _open_blocks(g: np.ndarray, rounds: int = 4) -> np.ndarray:
     """Remove one pixel from each 2x2 block of GVD pixels -- one whose only
     4-neighbours are in the block, so connectivity is kept."""
-    g = g.copy()
+    g = np.pad(g, 1)
     for _ in range(rounds):
-        block = g[:-1, :-1] & g[1:, :-1] & g[:-1, 1:] & g[1:, 1:]
+        rr, cc = np.nonzero(g)
+        block = g[rr + 1, cc] & g[rr, cc + 1] & g[rr + 1, cc + 1]
         if not block.any():
             break
-        br, bc = np.nonzero(block)
-        deg = np.zeros(g.shape, np.int8)
-        for dr in (0, 1):
-            for dc in (0, 1):
-                r, c = br + dr, bc + dc
-                deg[r, c] = _degree_at(g, r, c)
+        br, bc = rr[block], cc[block]
         done = np.zeros(br.size, bool)
         for dr, dc in ((0, 0), (0, 1), (1, 0), (1, 1)):
-            cand = ~done & (deg[br + dr, bc + dc] == 2)
-            g[br[cand] + dr, bc[cand] + dc] = False
+            r, c = br + dr, bc + dc
+            deg = g[r - 1, c].astype(np.int8) + g[r + 1, c] + g[r, c - 1] + g[r, c + 1]
+            cand = ~done & (deg == 2) & g[r, c]
+            g[r[cand], c[cand]] = False
             done |= cand
-    return g
+    return g[1:-1, 1:-1]
 
 
 def gvd_of(free: np.ndarray) -> tuple[np.ndarray, DistanceMap]:
     """One-pixel GVD of a free-space mask, and its distance map."""
     dm = DistanceMap.from_free(free)
     return one_pixel_gvd(dm.voronoi, dm.free, dm.distance), dm
-
-
-def _degree_at(g: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """4-degree of pixels ``(r, c)`` of ``g`` (image edges count as empty)."""
-    h, w = g.shape
-    deg = np.zeros(r.size, np.int8)
-    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-        rr, cc = r + dr, c + dc
-        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        deg[ok] += g[rr[ok], cc[ok]]
-    return deg
-
-
-def _four_degree(mask: np.ndarray) -> np.ndarray:
-    p = np.pad(mask, 1)
-    return (p[:-2, 1:-1].astype(np.int8) + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]) * mask
 
 
 def wide_angle(gvd: np.ndarray, dm: DistanceMap, kappa: float = SPUR_KAPPA) -> np.ndarray:
@@ -311,39 +285,39 @@ def prune_spurs(gvd: np.ndarray, dm: DistanceMap, min_length: float,
     wall's spur).  Repeated until no spur is left; branches between two
     junctions never have a tip, so they always stay.
     """
-    g = np.pad(gvd, 1)
-    dist = np.pad(dm.distance, 1)
-    wide = np.pad(wide_angle(gvd, dm), 1)
+    rr, cc = np.nonzero(gvd)
+    n = rr.size
+    ids = -np.ones((gvd.shape[0] + 2, gvd.shape[1] + 2), np.int64)
+    ids[rr + 1, cc + 1] = np.arange(n)
+    nbrs = np.stack([ids[rr + 1 + dr, cc + 1 + dc] for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))], 1)
+    has = nbrs >= 0
+    nbrs = np.where(has, nbrs, 0)
+    clearance = dm.distance[rr, cc]
+    wide = wide_angle(gvd, dm)[rr, cc]
+    alive = np.ones(n, bool)
     for _ in range(8):
-        rr, cc = np.nonzero(g)
-        deg = g[rr - 1, cc].astype(np.int8) + g[rr + 1, cc] + g[rr, cc - 1] + g[rr, cc + 1]
-        plain = np.zeros_like(g)
-        plain[rr[deg <= 2], cc[deg <= 2]] = True
-        labels, n = ndimage.label(plain)
-        if n == 0:
-            break
-        lab = labels[rr, cc]
-        tips = np.bincount(lab[deg <= 1], minlength=n + 1)[1:]
-        length = np.bincount(lab, minlength=n + 1)[1:]
-        touches_junction = np.bincount(lab[_next_to(g, labels, rr, cc, deg)], minlength=n + 1)[1:] > 0
-        widest = np.zeros(n + 1)
-        np.maximum.at(widest, lab, dist[rr, cc])
-        widest = widest[1:]
-        wide_share = np.bincount(lab, weights=wide[rr, cc], minlength=n + 1)[1:] / np.maximum(length, 1)
+        link = has & alive[nbrs] & alive[:, None]
+        deg = link.sum(1)
+        plain = alive & (deg <= 2)
+        i = np.repeat(np.arange(n), 4).reshape(n, 4)
+        keep = link & plain[:, None] & plain[nbrs]
+        graph = sparse.coo_matrix((np.ones(keep.sum()), (i[keep], nbrs[keep])), shape=(n, n))
+        _, lab = csgraph.connected_components(graph, directed=False)
+        m = lab.max() + 1
+        length = np.bincount(lab[plain], minlength=m)
+        tips = np.bincount(lab[plain & (deg <= 1)], minlength=m)
+        widest = np.zeros(m)
+        np.maximum.at(widest, lab[plain], clearance[plain])
+        wide_share = np.bincount(lab[plain], weights=wide[plain], minlength=m) / np.maximum(length, 1)
+        junction = alive & (deg >= 3)
+        touch = link & junction[:, None] & plain[nbrs]
+        touches_junction = np.bincount(lab[nbrs[touch]], minlength=m) > 0
         spur = (tips > 0) & touches_junction & ((length < min_length) | (length < spur_factor * widest)
                                                 | (wide_share < 0.5))
-        if not spur.any():
+        gone = plain & spur[lab]
+        if not gone.any():
             break
-        gone = np.concatenate([[False], spur])[lab]
-        g[rr[gone], cc[gone]] = False
-    return g[1:-1, 1:-1]
-
-
-def _next_to(g, labels, rr, cc, deg) -> np.ndarray:
-    """Indices (into rr, cc) of the junction pixels' 4-neighbours, as a mask over rr."""
-    j = deg >= 3
-    jr, jc = rr[j], cc[j]
-    hit = np.zeros(labels.shape, bool)
-    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-        hit[jr + dr, jc + dc] = True
-    return hit[rr, cc] & (labels[rr, cc] > 0)
+        alive &= ~gone
+    out = np.zeros_like(gvd)
+    out[rr[alive], cc[alive]] = True
+    return out
