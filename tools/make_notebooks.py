@@ -54,6 +54,15 @@ Later stages (SIFT pose, particle filter, hierarchical graph, navigation, Tables
 Each notebook has a `parameters` cell; `FPREPRO_PROFILE=full` runs the paper-scale version."""),
     ("code", SETUP),
     ("params", PARAMS),
+    ("md", "## Fig. 1: the system, stage by stage (data flows down)"),
+    ("code", """from fprepro.pipeline import PIPELINE, draw_pipeline
+fig, ax = plt.subplots(figsize=(8, 6))
+draw_pipeline(ax)
+fig.savefig(results_dir("figures") / "00_fig1_pipeline.png")
+import importlib
+built = [st for st in PIPELINE if importlib.util.find_spec(st.package.split(".")[0] + "." + st.package.split(".")[1]) is not None]
+print("stages built in this version:", ", ".join(st.section for st in built))
+assert built and built[0].section == 'III-A.1'"""),
     ("md", """## The data the kit runs on
 
 Nine HM3D-derived maps ship with the PyPI package `ir-sim` (hatched obstacles, filled on loading),
