@@ -1,8 +1,6 @@
 """Floorplan Interpreter: GVD+FTG and all-node scans against scipy EDT and skimage skeletonize."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy import ndimage
 from skimage.morphology import skeletonize
@@ -11,20 +9,12 @@ from fprepro.floorplan.ftg import extract_ftg
 from fprepro.floorplan.gvd import DistanceMap
 from fprepro.floorplan.hm3d import load_hm3d
 from fprepro.floorplan.raycast import virtual_ranges
+from fprepro.timing import median_time
 
 
 def add_arguments(p) -> None:
     p.add_argument("--image", default="hm3d_1", help="HM3D-derived map to time on (default hm3d_1)")
     p.add_argument("--repeats", type=int, default=7, help="repeats per timing; medians are reported")
-
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
 
 
 def run(args) -> dict:
@@ -36,12 +26,13 @@ def run(args) -> dict:
         state["dm"] = DistanceMap.from_free(free)
         state["ftg"] = extract_ftg(free, None, state["dm"])
 
-    gvd_ftg_s = _median_time(gvd_ftg, args.repeats)
+    gvd_ftg()                              # state for the scans; median_time warms up as well
+    gvd_ftg_s = median_time(gvd_ftg, args.repeats)
     xy = state["ftg"].node_xy()
     dist = state["dm"].distance
-    scans_s = _median_time(lambda: virtual_ranges(free, xy, 360, None, dist), args.repeats)
-    edt_s = _median_time(lambda: ndimage.distance_transform_edt(free), args.repeats)
-    skel_s = _median_time(lambda: skeletonize(free), args.repeats)
+    scans_s = median_time(lambda: virtual_ranges(free, xy, 360, None, dist), args.repeats)
+    edt_s = median_time(lambda: ndimage.distance_transform_edt(free), args.repeats)
+    skel_s = median_time(lambda: skeletonize(free), args.repeats)
     return {"image": args.image, "nodes": int(len(xy)), "gvd_ftg_s": round(gvd_ftg_s, 5),
             "scans_all_nodes_s": round(scans_s, 5), "edt_s": round(edt_s, 5), "skeletonize_s": round(skel_s, 5),
             "gvd_ftg_over_skeletonize": round(gvd_ftg_s / skel_s, 3), "gvd_ftg_over_edt": round(gvd_ftg_s / edt_s, 3),

@@ -1,0 +1,23 @@
+"""Timing for the benchmarks (``python -m fprepro bench ...``): medians of repeats.
+
+The machines are noisy, so every benchmark reports medians, and times a peer
+in the same run so that the ratio, not the absolute number, is what counts.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+
+
+def median_time(fn: Callable[[], object], repeats: int, warmup: int = 1) -> float:
+    """Median wall-clock seconds of ``fn()`` over ``repeats`` runs after ``warmup`` runs."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(max(1, int(repeats))):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
