@@ -176,3 +176,14 @@ def test_cli_refuses_bad_files_with_one_line(tmp_path, content):
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_accepts_a_shipped_hm3d_name(tmp_path):
+    p = run_cli("interpret", "hm3d_9", "--out", tmp_path / "o", "--beams", "36")
+    assert p.returncode == 0, p.stderr
+    assert "1 component(s)" in p.stdout
+
+
+def test_cli_refuses_bad_parameters(tmp_path):
+    p = run_cli("interpret", "hm3d_9", "--out", tmp_path / "o", "--beams", "3")
+    assert p.returncode == 2 and "beams" in p.stderr and not (tmp_path / "o").exists()
