@@ -14,6 +14,8 @@ the evaluator may do this: the true scale is ground truth.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from fprepro.floorplan.io import Floorplan
@@ -82,3 +84,51 @@ def evaluate_perception(plan: Floorplan, meters_per_pixel: float, poses: int = 1
     return {"floorplan": plan.name, "clutter_pieces": pieces, "poses": rows,
             "mean_iou_outer_boundary": mean("iou_outer_boundary"), "mean_iou_raw_slice": mean("iou_raw_slice"),
             "mean_waypoint_nodes": mean("waypoint_nodes")}
+
+
+@dataclass
+class RouteRun:
+    """A drive along a route: per frame the robot's perception and, every few frames, the evaluator's IoUs."""
+
+    results: list
+    true_poses: list
+    clouds: list             # the point clouds of the scored frames (if kept)
+    iou_frames: list
+    iou_outer_boundary: list
+    iou_raw_slice: list
+
+    @property
+    def mean_iou_outer_boundary(self) -> float:
+        return float(np.mean(self.iou_outer_boundary))
+
+    @property
+    def mean_iou_raw_slice(self) -> float:
+        return float(np.mean(self.iou_raw_slice))
+
+
+def drive_route(sim, perception, path: np.ndarray, max_frames: int, every: int = 5,
+                keep_clouds: bool = False) -> RouteRun:
+    """Drive ``sim``'s robot along ``path`` (world metres) with pure pursuit, one LiDAR period per frame;
+    ``perception`` steps on each observation; the outer boundary and raw slice are scored every ``every`` frames
+    (and, with ``keep_clouds``, those frames' point clouds are kept for figures)."""
+    from fprepro.floorplan.io import clearance
+    from fprepro.sim.driver import pure_pursuit
+    cl = clearance(sim.world.plan.free)
+    run = RouteRun([], [], [], [], [], [])
+    for k in range(max_frames):
+        v, w, done = pure_pursuit(sim.robot.pose, path)
+        if done:
+            break
+        sim.command(v, w)
+        obs = sim.observe()
+        result = perception.step(obs)
+        run.results.append(result)
+        run.true_poses.append(sim.robot.pose)
+        if k % every == 0:
+            if keep_clouds:
+                run.clouds.append(obs.cloud)
+            truth = sim.ground_truth()
+            run.iou_frames.append(k)
+            run.iou_outer_boundary.append(iou_with_floorplan(result.outer_boundary, sim.world.plan, truth, cl))
+            run.iou_raw_slice.append(iou_with_floorplan(result.raw_slice, sim.world.plan, truth, cl))
+    return run

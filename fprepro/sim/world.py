@@ -104,6 +104,35 @@ def wall_mesh(segments_m: np.ndarray, height: float) -> tuple[np.ndarray, np.nda
     return verts, tris.astype(np.int32)
 
 
+def occupied_rectangles(free: np.ndarray) -> np.ndarray:
+    """The occupied cells as rectangles ``(n, 4)``: ``x0, y0, x1, y1`` pixels (exclusive ends).
+
+    Row runs of occupied cells, merged down the rows where consecutive rows have
+    the same run (the wall tops of the top view).
+    """
+    r, c0, c1 = _runs(~np.asarray(free, bool).T)            # runs along each row
+    if not r.size:
+        return np.zeros((0, 4))
+    order = np.lexsort((r, c1, c0))
+    r, c0, c1 = r[order], c0[order], c1[order]
+    new = np.ones(r.size, bool)
+    new[1:] = (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (r[1:] != r[:-1] + 1)
+    g = np.cumsum(new) - 1
+    first = np.flatnonzero(new)
+    last = np.r_[first[1:], r.size] - 1
+    return np.stack([c0[first], r[first], c1[first], r[last] + 1], axis=1).astype(np.float64)
+
+
+def cap_mesh(rects_m: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal quads over rectangles ``(n, 4)`` (metres) at height ``z``."""
+    x0, y0, x1, y1 = rects_m.T
+    zz = np.full(x0.size, float(z))
+    verts = np.stack([np.stack([x0, y0, zz], 1), np.stack([x1, y0, zz], 1),
+                      np.stack([x1, y1, zz], 1), np.stack([x0, y1, zz], 1)], axis=1).reshape(-1, 3)
+    base = 4 * np.arange(x0.size)[:, None]
+    return verts, (base + np.array([0, 1, 2, 0, 2, 3])[None, :]).ravel().astype(np.int32)
+
+
 # ---------------------------------------------------------------- clutter placement
 def footprint_cells(piece: ClutterPiece, meters_per_pixel: float, shape: tuple[int, int]) -> tuple[slice, slice]:
     """Rows and columns of the floorplan cells a piece's footprint overlaps (clipped to the image)."""
@@ -290,6 +319,15 @@ def _box(client: BulletClient, lo, hi, rgba=None) -> int:
     return client.createMultiBody(0, col, vis, basePosition=((hi + lo) / 2).tolist())
 
 
+def _wall_visual(client: BulletClient, free: np.ndarray, s: float, wall_height: float) -> int:
+    """Visual shape of the walls: their tops (what a camera above sees), occupied cells merged into rectangles."""
+    rects = occupied_rectangles(free)
+    if not rects.size:
+        return -1
+    verts, tris = cap_mesh(pixels_to_meters(rects.reshape(-1, 2), s).reshape(-1, 4), wall_height)
+    return client.createVisualShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(), rgbaColor=WALL_RGBA)
+
+
 def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec | None = None,
                 wall_height: float = 2.6, ceiling: bool = True, robot_radius: float = 0.2,
                 pieces: list[ClutterPiece] | None = None) -> World:
@@ -307,9 +345,7 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
                             wall_height)
     col = client.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
                                       flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
-    vis = client.createVisualShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
-                                   rgbaColor=WALL_RGBA)
-    walls = client.createMultiBody(0, col, vis)
+    walls = client.createMultiBody(0, col, _wall_visual(client, plan.free, s, wall_height))
     w, h = plan.shape[1] * s, plan.shape[0] * s
     floor = _box(client, (-1, -1, -FLOOR_THICKNESS), (w + 1, h + 1, 0), FLOOR_RGBA)
     ceil = _box(client, (-1, -1, wall_height), (w + 1, h + 1, wall_height + FLOOR_THICKNESS)) if ceiling else None
@@ -321,16 +357,23 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
 def top_view(world: World, pixels: int = 512) -> np.ndarray:
     """An RGB image ``(pixels, pixels, 3)`` of the world seen from straight above (pybullet's renderer).
 
-    Image axes follow the floorplan: column = +x, row = +y.  The ceiling has no
-    visual shape, so the camera sees the walls, the floor and the clutter.
+    Image axes follow the floorplan: column = +x, row = +y, the world's larger
+    side filling the image.  The ceiling is lifted out of the way for the shot.
     """
     w, h = world.extent
     size = max(w, h)
-    dist = 10.0 * size
-    fov = float(np.degrees(2 * np.arctan(size / 2 / (dist - world.wall_height))))
+    dist = 20.0 * size
     c = world.client
+    fov = float(np.degrees(2 * np.arctan(size / 2 / (dist - world.wall_height))))
     view = c.computeViewMatrix([w / 2, h / 2, dist], [w / 2, h / 2, 0], [0, -1, 0])
-    proj = c.computeProjectionMatrixFOV(fov, 1.0, dist * 0.5, dist * 1.5)
-    img = c.getCameraImage(pixels, pixels, view, proj, renderer=pb.ER_TINY_RENDERER)[2]
+    proj = c.computeProjectionMatrixFOV(fov, 1.0, dist - world.wall_height - 1, dist + 1)
+    if world.ceiling_body is not None:
+        pos, orn = c.getBasePositionAndOrientation(world.ceiling_body)
+        c.resetBasePositionAndOrientation(world.ceiling_body, [pos[0], pos[1], 2 * dist], orn)
+    try:
+        img = c.getCameraImage(pixels, pixels, view, proj, renderer=pb.ER_TINY_RENDERER)[2]
+    finally:
+        if world.ceiling_body is not None:
+            c.resetBasePositionAndOrientation(world.ceiling_body, pos, orn)
     rgb = np.asarray(img, np.uint8).reshape(pixels, pixels, 4)[..., :3]
-    return rgb[:, ::-1] if False else rgb
+    return np.ascontiguousarray(rgb[:, ::-1])       # the camera's right is -x: mirror to column = +x

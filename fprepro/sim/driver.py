@@ -1,0 +1,56 @@
+"""A scripted driver for demonstrations (paper IV: the robot driven along routes).
+
+Simulator side, like a teleoperator who can see the world: :func:`route` finds a
+collision-free path between two world points on the true free space with
+clutter (Dijkstra over the configuration-space cells, cost growing near
+obstacles so the path keeps to the middle), and :func:`pure_pursuit` turns the
+true pose and the path into ``(v, omega)`` commands.  Navigation proper
+(III-E) is robot-side and lives elsewhere; this only moves the robot so that
+perception has something to see.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.io import clearance
+from fprepro.geometry import Pose2D, meters_to_pixels, pixels_to_meters, wrap_angle
+from fprepro.sim.world import World
+
+
+def route(world: World, start_m: tuple[float, float], goal_m: tuple[float, float], radius: float,
+          spacing: float = 0.25) -> np.ndarray:
+    """Waypoints ``(n, 2)`` in world metres from start to goal, about ``spacing`` apart."""
+    from skimage.graph import route_through_array
+    s = world.meters_per_pixel
+    free = world.free_with_clutter()
+    d = clearance(free) * s
+    ok = d > radius
+    cost = np.where(ok, 1.0 + 1.0 / np.maximum(d - radius, 0.05), np.inf)
+    (sc, sr), (gc, gr) = np.floor(meters_to_pixels(np.array([start_m, goal_m]), s)).astype(int)
+    labels = ndimage.label(ok)[0]
+    if not (ok[sr, sc] and ok[gr, gc]) or labels[sr, sc] != labels[gr, gc]:
+        raise FpreproError("no collision-free route between the two points for this robot")
+    cells, _ = route_through_array(np.where(np.isfinite(cost), cost, 1e9), (sr, sc), (gr, gc),
+                                   fully_connected=True, geometric=True)
+    xy = pixels_to_meters(np.array(cells)[:, ::-1] + 0.5, s)
+    seg = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    keep = np.searchsorted(seg, np.arange(0.0, seg[-1], spacing))
+    return np.vstack([xy[keep], xy[-1:]])
+
+
+def pure_pursuit(pose: Pose2D, path: np.ndarray, lookahead: float = 0.6, v_max: float = 0.5,
+                 omega_max: float = 1.2) -> tuple[float, float, bool]:
+    """``(v, omega, done)`` that steer ``pose`` along ``path`` towards its end."""
+    p = np.array([pose.x, pose.y])
+    dist = np.hypot(*(path - p).T)
+    if dist[-1] < 0.15:
+        return 0.0, 0.0, True
+    i = int(np.argmin(dist))
+    ahead = np.flatnonzero((dist >= lookahead) & (np.arange(len(path)) > i))
+    target = path[ahead[0]] if ahead.size else path[-1]
+    err = float(wrap_angle(np.arctan2(target[1] - p[1], target[0] - p[0]) - pose.theta))
+    omega = float(np.clip(2.0 * err, -omega_max, omega_max))
+    v = v_max * max(0.0, np.cos(err)) ** 2
+    return v, omega, False
