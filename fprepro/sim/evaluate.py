@@ -44,32 +44,49 @@ def evaluate_perception(plan: Floorplan, meters_per_pixel: float, poses: int = 1
                         clutter_density: float | None = None, env=None) -> dict:
     """Build a cluttered world of ``plan`` at its true scale, perceive at ``poses`` seeded free poses.
 
-    Per pose: the IoU of the outer boundary and of the raw slice with the
-    floorplan's virtual scan at the true pose, and the size of the waypoint
-    subgraph of a fresh egocentric map after that one frame.
+    Clutter comes from the catalogue's defaults, seeded by ``seed``.  Per pose:
+    the IoU of the outer boundary and of the raw slice with the floorplan's
+    virtual scan at the true pose, and the size of the waypoint subgraph of a
+    fresh egocentric map after that one frame.
     """
     from dataclasses import replace
 
     from fprepro.errors import FpreproError
-    from fprepro.floorplan.io import clearance
-    from fprepro.geometry import check_scale, pose_pixels_to_meters
-    from fprepro.perception.pipeline import Perception
     from fprepro.sim.config import load_environment
-    from fprepro.sim.simulation import make_simulation, sample_free_poses
 
-    s = check_scale(meters_per_pixel)
-    if poses < 1:
-        raise FpreproError(f"--poses must be at least 1, got {poses}")
     env = env or load_environment()
     clutter = replace(env.default_clutter, seed=int(seed))
     if clutter_density is not None:
         if not 0 <= clutter_density < 1:
             raise FpreproError(f"--clutter must be a share of the floor in [0, 1), got {clutter_density}")
         clutter = replace(clutter, density=float(clutter_density))
+    return _evaluate(plan, meters_per_pixel, clutter, poses, seed, env)
+
+
+def evaluate_scene(name: str, poses: int = 10, seed: int = 0, env=None) -> dict:
+    """:func:`evaluate_perception` on a catalogue scene: its scale, wall height and seeded clutter."""
+    from fprepro.sim.config import floorplan_for, load_environment
+    env = env or load_environment()
+    scene = env.scene(name)
+    report = _evaluate(floorplan_for(scene), scene.true_meters_per_pixel, scene.clutter, poses, seed, env,
+                       scene.wall_height, scene.ceiling)
+    return {"scene": name, "paper_scene": scene.paper_scene, **report}
+
+
+def _evaluate(plan, meters_per_pixel, clutter, poses, seed, env, wall_height=2.6, ceiling=True) -> dict:
+    from fprepro.errors import FpreproError
+    from fprepro.floorplan.io import clearance
+    from fprepro.geometry import check_scale, pose_pixels_to_meters
+    from fprepro.perception.pipeline import Perception
+    from fprepro.sim.simulation import make_simulation, sample_free_poses
+
+    s = check_scale(meters_per_pixel)
+    if poses < 1:
+        raise FpreproError(f"--poses must be at least 1, got {poses}")
     rng = np.random.default_rng(seed)
     cl = clearance(plan.free)
     rows = []
-    with make_simulation(plan, s, None, clutter, seed, env) as sim:
+    with make_simulation(plan, s, None, clutter, seed, env, wall_height, ceiling) as sim:
         for pose in sample_free_poses(sim.world, env.robot.radius, poses, rng):
             sim.teleport(pose_pixels_to_meters(pose, s))
             obs = sim.observe()
