@@ -154,3 +154,13 @@ def test_catalogue_start_poses_are_free(name):
         with scene_simulation(name, start_index=k, env=env) as sim:
             assert not sim.robot.collides(sim.robot.pose)
             assert sim.world.clutter
+
+
+def test_catalogue_refuses_unknown_keys(tmp_path):
+    from fprepro.errors import FpreproError
+    from fprepro.paths import ENVIRONMENT
+    (tmp_path / "robot.toml").write_text((ENVIRONMENT / "robot.toml").read_text())
+    text = (ENVIRONMENT / "scenes.toml").read_text().replace("clutter_seed = 101", "clutter_sed = 101")
+    (tmp_path / "scenes.toml").write_text(text)
+    with pytest.raises(FpreproError, match="clutter_sed"):
+        load_environment(tmp_path)

@@ -180,8 +180,16 @@ def _kinds(table: dict) -> tuple[FurnitureKind, ...]:
     return tuple(kinds)
 
 
+SCENE_KEYS = {"source", "true_meters_per_pixel", "wall_height", "ceiling", "clutter_seed", "clutter_density",
+              "clutter_tall_fraction", "clutter_wall_gap", "clutter_attempts", "start_poses", "evaluation",
+              "paper_scene"}
+
+
 def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpec:
     where = f"scenes.toml [scenes.{name}]"
+    unknown = set(t) - SCENE_KEYS
+    if unknown:
+        raise FpreproError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(SCENE_KEYS)}")
     for key in ("source", "true_meters_per_pixel"):
         if key not in t:
             raise FpreproError(f"{where}: missing {key}")

@@ -24,6 +24,9 @@ Each world owns its ``BulletClient``; there is no global pybullet connection.
 """
 from __future__ import annotations
 
+import os
+import sys
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -311,6 +314,31 @@ class World:
         self.close()
 
 
+@contextmanager
+def _quiet_stdout():
+    """Silence the C-level stdout for a moment (pybullet's connect prints ``argv[0]=`` there)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def new_client() -> BulletClient:
+    """A fresh pybullet DIRECT client, one per world (no global connection)."""
+    with _quiet_stdout():
+        return BulletClient(connection_mode=pb.DIRECT)
+
+
 def _box(client: BulletClient, lo, hi, rgba=None) -> int:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     half = ((hi - lo) / 2).tolist()
@@ -340,7 +368,7 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
         raise FpreproError(f"wall height must be positive, got {wall_height}")
     if pieces is None:
         pieces = place_clutter(plan.free, s, robot_radius, clutter) if clutter is not None else []
-    client = BulletClient(connection_mode=pb.DIRECT)
+    client = new_client()
     verts, tris = wall_mesh(pixels_to_meters(wall_segments(plan.free).reshape(-1, 2), s).reshape(-1, 4),
                             wall_height)
     col = client.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
