@@ -11,8 +11,6 @@ waypoint-subgraph extraction (``waypoints_s``), outer boundary plus raw slice
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from fprepro.perception.boundary import outer_boundary, raw_slice
@@ -20,6 +18,7 @@ from fprepro.perception.pipeline import Perception
 from fprepro.perception.waypoints import waypoint_subgraph
 from fprepro.sim.config import load_environment
 from fprepro.sim.simulation import scene_simulation
+from fprepro.timing import median_time as _median_time
 
 BUDGET_S = 0.1
 
@@ -27,15 +26,6 @@ BUDGET_S = 0.1
 def add_arguments(p) -> None:
     p.add_argument("--scene", default="hm3d_1", help="catalogue scene to time in (default hm3d_1)")
     p.add_argument("--repeats", type=int, default=9, help="repeats per timing; medians are reported")
-
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
 
 
 def run(args) -> dict:
