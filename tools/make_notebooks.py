@@ -30,6 +30,8 @@ def book(name, cells):
             out.append(c)
         else:
             out.append(nbf.v4.new_code_cell(src))
+    for i, c in enumerate(out):
+        c["id"] = f"{name[:2]}-{i:02d}"       # stable ids: regenerating changes nothing
     nb.cells = out
     nbf.write(nb, NB / name)
 
