@@ -6,6 +6,12 @@ From the one-pixel GVD ``P_gvd`` (:mod:`fprepro.floorplan.gvd`):
     V^f   = { x | x in P_gvd and |W(x)| >= 3 }
 
 Touching vertex pixels form one vertex (at the pixel of largest clearance).
+Beyond the paper's criterion, the tips of dead-end branches (``|W(x)| = 1``)
+are vertices too where they stand clear of walls (clearance at least
+``max(3, prune_radius / 4)`` px; ``dead_ends=True``, the default): after spur
+pruning, the GVD of a dead-end corridor or of a small room with one door ends
+in such a tip, and without it that place would have no node and no scan.
+Tips in room corners (clearance near 0) stay plain GVD pixels.
 Edges ``E^f`` join vertices that a GVD branch connects: the branches are the
 GVD pixels that are not vertices, ordered by a breadth-first (Dijkstra on unit
 and diagonal steps) search from the vertex they leave, all branches at once
@@ -96,11 +102,15 @@ def _pixel_graph(mask: np.ndarray):
     return g + g.T, rr, cc, ids
 
 
-def _vertices(gvd: np.ndarray, distance: np.ndarray):
-    """Vertex label image: clusters of |W(x)| >= 3 pixels, plus one per junction-less piece."""
+def _vertices(gvd: np.ndarray, distance: np.ndarray, tip_clearance: float | None):
+    """Vertex label image: clusters of |W(x)| >= 3 pixels, of dead-end tips
+    (|W(x)| = 1) whose clearance is at least ``tip_clearance`` (None: no tips),
+    plus one vertex per piece that has neither (a loop)."""
     p = np.pad(gvd, 1)
     w4 = (p[:-2, 1:-1].astype(np.int8) + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:])
     vpix = gvd & (w4 >= 3)
+    if tip_clearance is not None:
+        vpix |= gvd & (w4 <= 1) & (distance >= tip_clearance)
     vlab, nv = ndimage.label(vpix, EIGHT)
     pieces, npieces = ndimage.label(gvd, EIGHT)
     has_vertex = np.zeros(npieces + 1, bool)
@@ -224,7 +234,7 @@ def prune_by_radius(g: nx.Graph, radius: float) -> nx.Graph:
 
 
 def extract_ftg(free: np.ndarray, prune_radius: float | None = None,
-                distance_map: DistanceMap | None = None) -> FTG:
+                distance_map: DistanceMap | None = None, dead_ends: bool = True) -> FTG:
     """The FTG of a free-space mask (pixels); see the module docstring."""
     free = np.asarray(free, bool)
     radius = default_prune_radius(free.shape) if prune_radius is None else float(prune_radius)
@@ -235,7 +245,7 @@ def extract_ftg(free: np.ndarray, prune_radius: float | None = None,
     gvd = one_pixel_gvd(dm.voronoi, free, distance)
     gvd = prune_spurs(gvd, dm, radius)
     gvd = main_gvd_pieces(gvd, free)
-    vlab, nv = _vertices(gvd, distance)
+    vlab, nv = _vertices(gvd, distance, max(3.0, 0.25 * radius) if dead_ends else None)
     sites = _vertex_sites(vlab, nv, distance)
     graph = _build_graph(sites, distance, _branch_edges(gvd, vlab, nv))
     if radius > 0:
