@@ -108,14 +108,24 @@ def node_scans(free: np.ndarray, xy: np.ndarray, beams: int = 360) -> list[Scan]
     return virtual_scans(free, xy, beams)
 
 
-def add_node_embeddings(ftg, free: np.ndarray, encoder: SceneEncoder, beams: int = 360) -> np.ndarray:
-    """Set ``f_learn`` on every FTG node (its virtual scan's embedding); return the ``(n, dim)`` matrix."""
+def add_node_embeddings(ftg, free: np.ndarray, encoder: SceneEncoder, beams: int = 360,
+                        rotations: int = 1) -> np.ndarray:
+    """Set ``f_learn`` on every FTG node (its virtual scan's embedding); return the ``(n, dim)`` matrix.
+
+    ``rotations > 1``: ``f_learn`` is the normalised mean embedding of the node's virtual scan turned
+    by ``rotations`` evenly spaced angles (a rotation-averaged descriptor; the query side is unchanged).
+    """
     import networkx as nx
     graph = ftg if isinstance(ftg, nx.Graph) else ftg.graph
     nodes, xy = node_positions(graph)
     if not nodes:
         raise FpreproError("the FTG has no nodes to embed")
-    emb = encoder.embed_scans(node_scans(free, xy, beams))
+    scans = node_scans(free, xy, beams)
+    emb = np.zeros((len(nodes), encoder.dim), np.float64)
+    for k in range(max(1, int(rotations))):
+        angle = 2 * np.pi * k / max(1, int(rotations))
+        emb += encoder.embed_scans([s.rotated(angle) for s in scans] if k else scans)
+    emb = (emb / np.linalg.norm(emb, axis=1, keepdims=True)).astype(np.float32)
     for n, e in zip(nodes, emb):
         graph.nodes[n]["f_learn"] = e
     return emb
@@ -183,10 +193,10 @@ def corrupted_queries(free: np.ndarray, n: int, seed: int, corruption=None, min_
 
 
 def evaluate_retrieval(free: np.ndarray, graph, encoder: SceneEncoder, queries: int = 200, seed: int = 0,
-                       kmax: int = 20, observations=None) -> dict:
-    """Top-K accuracy (K = 1..kmax) on one plan. ``observations``: ``(true_xy, scans)``; default corrupted virtual scans."""
-    if "f_learn" not in graph.nodes[next(iter(graph.nodes))]:
-        add_node_embeddings(graph, free, encoder)
+                       kmax: int = 20, observations=None, rotations: int = 1) -> dict:
+    """Top-K accuracy (K = 1..kmax) on one plan. ``observations``: ``(true_xy, scans)``; default corrupted
+    virtual scans.  Node embeddings are (re)computed with ``rotations`` (see :func:`add_node_embeddings`)."""
+    add_node_embeddings(graph, free, encoder, rotations=rotations)
     index = NodeIndex.from_graph(graph)
     xy, scans = observations if observations is not None else corrupted_queries(free, queries, seed)
     hits = topk_hits(index, encoder.embed_scans(scans), np.asarray(xy, float), kmax)
@@ -248,15 +258,32 @@ def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
 # --------------------------------------------------------------------------- evaluation scenes (Fig. 10)
 
 def evaluation_scene_metrics(encoder: SceneEncoder, scenes: Sequence[str] = ("hm3d_1", "hm3d_5", "hm3d_9"),
-                             queries: int = 300, seed: int = 0, kmax: int = 20, progress: bool = False) -> dict:
-    """Top-K curves (K = 1..kmax) on the evaluation scenes with corrupted virtual-scan queries."""
+                             queries: int = 300, seed: int = 0, kmax: int = 20, progress: bool = False,
+                             sources: Sequence[str] = ("world", "virtual")) -> dict:
+    """Top-K curves (K = 1..kmax) on the evaluation scenes.
+
+    ``world``: outer boundaries from the cluttered pybullet world at true poses
+    (:func:`fprepro.localization.evaluate.world_observations`); ``virtual``:
+    corrupted virtual scans at random free poses (:func:`corrupted_queries`).
+    """
     from tqdm.auto import tqdm
     from fprepro.floorplan.hm3d import load_hm3d
     from fprepro.floorplan.interpreter import interpret
-    out = {"observations": "virtual scans at random free poses with rotation, scale 0.5-2, occlusions, crops",
-           "scenes": {}}
-    for i, name in enumerate(tqdm(scenes, desc="evaluation scenes", disable=not progress)):
-        plan = load_hm3d(name)
-        it = interpret(plan)
-        out["scenes"][name] = evaluate_retrieval(plan.free, it.graph, encoder, queries, seed + i, kmax)
+    from fprepro.localization.evaluate import observation_source, world_observations
+    out = {}
+    for src in sources:
+        if src == "world" and observation_source() != "world":
+            continue
+        res = {}
+        for i, name in enumerate(tqdm(scenes, desc=f"evaluation scenes ({src})", disable=not progress)):
+            plan = load_hm3d(name)
+            it = interpret(plan)
+            obs = world_observations(name, queries, seed + i) if src == "world" else None
+            res[name] = evaluate_retrieval(plan.free, it.graph, encoder, queries, seed + i, kmax, obs)
+        res["mean_top10"] = float(np.mean([res[n]["top10"] for n in scenes]))
+        out[src] = res
+    out["observations"] = {"world": "outer boundaries (perception) of LiDAR frames in the cluttered pybullet "
+                                    "world at seeded free poses, random headings",
+                           "virtual": "virtual scans at random free poses with rotation, scale 0.5-2, "
+                                      "furniture-like occlusions, crops"}
     return out

@@ -1,0 +1,94 @@
+"""Retrieval (paper III-C.1, Fig. 10) and the shipped encoder: known answers."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.generator import generated_plans
+from fprepro.floorplan.interpreter import interpret
+from fprepro.geometry import Pose2D
+from fprepro.localization.dataset import DatasetConfig, corrupt_ranges, pairwise_iou, plan_scans
+from fprepro.localization.retrieval import (CARD, WEIGHTS, NodeIndex, SceneEncoder, add_node_embeddings,
+                                            load_encoder, retrieve, topk_hits)
+from fprepro.localization.train import sha256
+from fprepro.scan import Scan, scan_iou
+
+
+@pytest.fixture(scope="module")
+def encoder():
+    return load_encoder()
+
+
+@pytest.fixture(scope="module")
+def plan_and_graph():
+    plan = generated_plans([4242])[0]           # a plan no training run uses
+    return plan, interpret(plan)
+
+
+def test_shipped_weights_match_their_card():
+    card = json.loads(CARD.read_text())
+    assert sha256(WEIGHTS) == card["sha256"]
+    assert WEIGHTS.stat().st_size <= 20 * 2 ** 20
+    state = torch.load(WEIGHTS, weights_only=True)
+    assert all(isinstance(v, torch.Tensor) for v in state.values())
+    for scene in ("hm3d_1", "hm3d_5", "hm3d_9"):
+        assert scene not in card["train_config"]["dataset"]["train_hm3d"]
+
+
+def test_corrupt_or_missing_weights_are_a_clear_error(tmp_path):
+    bad = tmp_path / "encoder.pt"
+    bad.write_bytes(WEIGHTS.read_bytes()[:-10] + b"0123456789")
+    (tmp_path / "encoder_card.json").write_text(CARD.read_text())
+    with pytest.raises(FpreproError, match="corrupt"):
+        load_encoder(bad)
+    with pytest.raises(FpreproError, match="missing"):
+        load_encoder(tmp_path / "nope.pt")
+
+
+def test_node_retrieves_itself_at_k1(encoder, plan_and_graph):
+    plan, it = plan_and_graph
+    assert isinstance(encoder, SceneEncoder)
+    emb = add_node_embeddings(it.graph, plan.free, encoder)
+    assert emb.shape == (it.graph.number_of_nodes(), 128)
+    assert np.allclose(np.linalg.norm(emb, axis=1), 1, atol=1e-5)
+    assert all("f_learn" in d for _, d in it.graph.nodes(data=True))
+    scans = it.scans()
+    for node in list(it.graph.nodes)[:: max(1, it.graph.number_of_nodes() // 8)]:
+        i = list(it.graph.nodes).index(node)
+        top = retrieve(it.graph, scans[i], encoder, k=3)
+        assert top[0][0] == node and top[0][1] == pytest.approx(1.0, abs=1e-4)
+        assert top[0][1] >= top[1][1] >= top[2][1]
+
+
+def test_topk_hit_counts_rank_of_closest_node():
+    idx = NodeIndex([0, 1, 2], np.array([[0.0, 0], [10, 0], [20, 0]]), np.eye(3, dtype=np.float32))
+    q = np.array([[0.1, 0.9, 0.0], [0.0, 0.2, 0.9]], np.float32)
+    hits = topk_hits(idx, q, np.array([[1.0, 0.0], [19.0, 0.0]]), 3)
+    # query 0: closest node 0 ranks 2nd; query 1: closest node 2 ranks 1st
+    assert hits.tolist() == [[False, True, True], [True, True, True]]
+
+
+def test_pair_iou_matches_scan_iou():
+    plan = generated_plans([4243])[0]
+    ps = plan_scans(plan, 40, np.random.default_rng(1), DatasetConfig())
+    rng = np.random.default_rng(2)
+    for i, j in rng.integers(0, 40, (12, 2)):
+        ref = scan_iou(Scan(ps.ranges[i], ps.max_range), Pose2D(*ps.xy[i], 0.0),
+                       Scan(ps.ranges[j], ps.max_range), Pose2D(*ps.xy[j], 0.0))
+        assert ps.iou[i, j] == pytest.approx(ref, abs=0.03)
+    assert np.allclose(np.diag(ps.iou), 1.0)
+    lab = ps.labels(DatasetConfig())
+    assert ((lab == 1) <= (ps.iou > 0.75)).all() and ((lab == 0) == (ps.iou < 0.5)).all()
+
+
+def test_corruptions_are_seeded_and_shorten_or_scale():
+    r = np.full((4, 360), 50.0)
+    a = corrupt_ranges(r, 1000.0, np.random.default_rng(5))
+    b = corrupt_ranges(r, 1000.0, np.random.default_rng(5))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    ranges, hit, cmax = a
+    assert ranges.shape == (4, 360) and (ranges <= cmax[:, None] + 1e-9).all()
+    scale = ranges.max(1) / 50.0
+    assert (scale > 0.5 * 0.6 * 0.95).all() and (scale < 2.0 * 1.05 * 1.05).all()
