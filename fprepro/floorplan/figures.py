@@ -1,9 +1,6 @@
 """Figures of the Floorplan Interpreter (paper Fig. 2 and Fig. 3)."""
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg") if matplotlib.get_backend().lower() == "agg" else None
 import matplotlib.pyplot as plt
 import numpy as np
 
