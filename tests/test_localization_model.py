@@ -48,7 +48,8 @@ def test_embeddings_are_unit_norm_and_128d():
 
 def test_autoencoder_reconstructs_input_shape():
     ae = ScanAutoencoder(EncoderConfig(size=32, widths=(8, 16, 32, 64)))
-    y = ae(torch.rand(2, 1, 32, 32))
+    with torch.no_grad():
+        y = ae(torch.rand(2, 1, 32, 32))
     assert y.shape == (2, 1, 32, 32) and float(y.min()) >= 0 and float(y.max()) <= 1
 
 
