@@ -46,8 +46,7 @@ def add_commands(sub) -> None:
 
 
 def run_train(args) -> int:
-    from fprepro.localization.retrieval import evaluation_scene_metrics
-    from fprepro.localization.train import profile_config, save_encoder, train
+    from fprepro.localization.train import profile_config, save_encoder, train, update_card_evaluation
     from fprepro.paths import DATA, results_dir
     config = profile_config(args.profile)
     out = Path(args.out) if args.out else (DATA if args.profile == "full" else results_dir("encoders"))
@@ -59,9 +58,7 @@ def run_train(args) -> int:
     weights, card = out / "encoder.pt", out / "encoder_card.json"
     save_encoder(result, weights, card, extra)
     if not args.no_eval:
-        from fprepro.localization.retrieval import TorchScanEncoder
-        extra["evaluation"] = evaluation_scene_metrics(TorchScanEncoder(result.encoder), progress=tty)
-        save_encoder(result, weights, card, extra)
+        update_card_evaluation(weights, card, progress=tty)
     print(f"trained the {args.profile} encoder in {seconds / 60:.1f} min "
           f"(epochs: {', '.join(f'{s:.0f}' for s in result.epoch_seconds)} s) -> {weights}")
     return 0

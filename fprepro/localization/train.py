@@ -242,3 +242,12 @@ def save_encoder(result: TrainResult, weights: Path, card: Path, extra: dict | N
     info.update(extra or {})
     card.write_text(json.dumps(info, indent=1) + "\n")
     return info
+
+
+def update_card_evaluation(weights: Path, card: Path, progress: bool = False) -> dict:
+    """Load the encoder at ``weights`` (hash-checked) and write its evaluation-scene metrics into ``card``."""
+    from fprepro.localization.retrieval import evaluation_scene_metrics, load_encoder
+    info = json.loads(Path(card).read_text())
+    info["evaluation"] = evaluation_scene_metrics(load_encoder(weights, card), progress=progress)
+    Path(card).write_text(json.dumps(info, indent=1) + "\n")
+    return info["evaluation"]
