@@ -263,13 +263,13 @@ def evaluation_scene_metrics(encoder: SceneEncoder, scenes: Sequence[str] = ("hm
     """Top-K curves (K = 1..kmax) on the evaluation scenes.
 
     ``world``: outer boundaries from the cluttered pybullet world at true poses
-    (:func:`fprepro.localization.evaluate.world_observations`); ``virtual``:
+    (:func:`fprepro.eval.retrieval.world_observations`); ``virtual``:
     corrupted virtual scans at random free poses (:func:`corrupted_queries`).
     """
     from tqdm.auto import tqdm
     from fprepro.floorplan.hm3d import load_hm3d
     from fprepro.floorplan.interpreter import interpret
-    from fprepro.localization.evaluate import observation_source, world_observations
+    from fprepro.eval.retrieval import observation_source, world_observations
     out = {}
     for src in sources:
         if src == "world" and observation_source() != "world":

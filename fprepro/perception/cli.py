@@ -2,7 +2,7 @@
 
 The command is an evaluation harness: the world is built at the scale given on
 the command line, which only the simulator and the evaluator
-(:mod:`fprepro.sim.evaluate`) read; the perception code it runs never sees it.
+(:mod:`fprepro.eval.perception`) read; the perception code it runs never sees it.
 """
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def _plan(name: str, threshold: float | None):
 
 def run_perceive(args) -> int:
     from fprepro.geometry import check_scale
-    from fprepro.sim.evaluate import evaluate_perception
+    from fprepro.eval.perception import evaluate_perception
     scale = check_scale(args.sim_scale)
     plan = _plan(args.floorplan, args.threshold)
     report = evaluate_perception(plan, scale, args.poses, args.seed, args.clutter)

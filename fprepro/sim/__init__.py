@@ -5,5 +5,5 @@
 - :mod:`fprepro.sim.robot` -- kinematic base, collision checking, alpha-model odometry.
 - :mod:`fprepro.sim.lidar` -- VLP-16-like LiDAR through ``rayTestBatch``.
 - :mod:`fprepro.sim.simulation` -- observations for the robot, ground truth for the evaluator.
-- :mod:`fprepro.sim.evaluate` -- the evaluator's comparison of perception with the floorplan.
+The evaluator's comparison of perception with the floorplan lives in :mod:`fprepro.eval.perception`.
 """
