@@ -115,11 +115,15 @@ def _vertices(gvd: np.ndarray, distance: np.ndarray, tip_clearance: float | None
     pieces, npieces = ndimage.label(gvd, EIGHT)
     has_vertex = np.zeros(npieces + 1, bool)
     has_vertex[pieces[vpix]] = True
-    for piece in np.flatnonzero(~has_vertex[1:]) + 1:
-        m = pieces == piece
-        r, c = np.unravel_index(np.argmax(np.where(m, distance, -1)), m.shape)
-        nv += 1
-        vlab[r, c] = nv
+    rr, cc = np.nonzero(gvd)
+    lone = ~has_vertex[pieces[rr, cc]]
+    if lone.any():                                  # the pixel of largest clearance of each such piece
+        rr, cc = rr[lone], cc[lone]
+        lab = pieces[rr, cc]
+        order = np.lexsort((-distance[rr, cc], lab))
+        first = order[np.r_[True, lab[order][1:] != lab[order][:-1]]]
+        vlab[rr[first], cc[first]] = nv + 1 + np.arange(first.size)
+        nv += first.size
     return vlab, nv
 
 
@@ -136,7 +140,7 @@ def _vertex_sites(vlab: np.ndarray, nv: int, distance: np.ndarray) -> np.ndarray
 
 
 def _branch_edges(gvd, vlab, nv):
-    """Edges (u, v, length, polyline rows/cols) along GVD branches between vertices."""
+    """Edges ``(u, v, rows, cols)`` along GVD branches between vertices (rows/cols: the branch pixels)."""
     g, rr, cc, ids = _pixel_graph(gvd)
     vert = vlab[rr, cc]                           # 0 for branch pixels
     coo = g.tocoo()
@@ -146,7 +150,7 @@ def _branch_edges(gvd, vlab, nv):
     branch_graph = sparse.coo_matrix((wt[bb], (i[bb], j[bb])), shape=g.shape).tocsr()
     nb, blab = csgraph.connected_components(branch_graph, directed=False)
     vb = (vert[i] > 0) & (vert[j] == 0)
-    touch_v, touch_p, touch_w = vert[i[vb]], j[vb], wt[vb]
+    touch_v, touch_p = vert[i[vb]], j[vb]
     edges = []
     if touch_p.size:
         branch = blab[touch_p]
@@ -155,15 +159,15 @@ def _branch_edges(gvd, vlab, nv):
         first = np.ones(order.size, bool)
         first[1:] = branch[order][1:] != branch[order][:-1]
         starts = touch_p[order][first]
-        dist, _, src = csgraph.dijkstra(branch_graph, directed=False, indices=starts,
-                                        min_only=True, return_predecessors=True)
+        dist = csgraph.dijkstra(branch_graph, directed=False, indices=starts, min_only=True)
+        by_branch = np.lexsort((dist, blab))             # pixels grouped by branch, each in path order
+        bounds = np.searchsorted(blab[by_branch], np.arange(nb + 1))
         for b in np.unique(branch):
             sel = branch == b
             vs = np.unique(touch_v[sel])
             if vs.size < 2:
                 continue                                  # a dead end or a loop onto one vertex
-            members = np.flatnonzero(blab == b)
-            members = members[np.argsort(dist[members])]
+            members = by_branch[bounds[b]:bounds[b + 1]]
             start_v = touch_v[sel][np.argmin(dist[touch_p[sel]])]
             for v in vs:
                 if v == start_v:

@@ -33,7 +33,6 @@ from skimage.morphology import skeletonize
 SEPARATION_MIN_SQ = 8.0   # nearest obstacles closer than 2*sqrt(2) px are the same wall
 SPUR_FACTOR = 1.2          # a dead end shorter than 1.2 x its clearance is a spur
 SPUR_KAPPA = 0.5           # ... or one whose two sides are mostly one wall (< ~30 degrees apart)
-KAPPA = 0.0               # optional angle criterion (|o_s - o_n| > kappa d); off: spurs are pruned later
 
 
 def _sqrt_dist(dr: np.ndarray, dc: np.ndarray) -> np.ndarray:
@@ -45,7 +44,7 @@ class DistanceMap:
     """Brushfire distance map with Lau et al.'s dynamic update.
 
     Arrays are over the image padded by one occupied cell on every side;
-    :attr:`distance`, :attr:`nearest` and :attr:`voronoi` give image-frame views.
+    :attr:`distance`, :attr:`voronoi` and :attr:`free` give image-frame views.
     """
 
     occ: np.ndarray        # (H+2, W+2) bool
@@ -182,7 +181,7 @@ def _feature_transform(occ: np.ndarray):
     return dist, idx[0].astype(np.int64), idx[1].astype(np.int64)
 
 
-def voronoi_cells(occ, dist, near_r, near_c, origin=(0, 0), kappa: float = KAPPA) -> np.ndarray:
+def voronoi_cells(occ, dist, near_r, near_c, origin=(0, 0)) -> np.ndarray:
     """Voronoi cells of a window (top-left at ``origin``) of a distance map,
     vectorised over all 4-neighbour pairs (array slices, no loop over cells)."""
     h, w = occ.shape
@@ -191,17 +190,11 @@ def voronoi_cells(occ, dist, near_r, near_c, origin=(0, 0), kappa: float = KAPPA
     d2 = dist * dist
     rows = np.arange(h, dtype=np.int32)[:, None] + origin[0]
     cols = np.arange(w, dtype=np.int32)[None, :] + origin[1]
-    for a, b in ((np.s_[:-1, :], np.s_[1:, :]), (np.s_[:, :-1], np.s_[:, 1:])):
+    for (a, b), (sr, sc) in (((np.s_[:-1, :], np.s_[1:, :]), (1, 0)), ((np.s_[:, :-1], np.s_[:, 1:]), (0, 1))):
         dr, dc = nr[a] - nr[b], nc[a] - nc[b]
         sep = dr * dr + dc * dc
-        far = (sep > SEPARATION_MIN_SQ) & ~occ[a] & ~occ[b]
-        if kappa > 0:
-            far &= sep > (kappa * np.minimum(dist[a], dist[b])) ** 2
-        ia, ib = np.nonzero(far)
-        if a[0].start is None and a[0].stop == -1:      # vertical pairs: b is one row down
-            ra, ca, rb, cb = ia, ib, ia + 1, ib
-        else:
-            ra, ca, rb, cb = ia, ib, ia, ib + 1
+        ra, ca = np.nonzero((sep > SEPARATION_MIN_SQ) & ~occ[a] & ~occ[b])
+        rb, cb = ra + sr, ca + sc                         # the neighbour one row down / one column right
         gr_a, gc_a = rows[ra, 0], cols[0, ca]
         gr_b, gc_b = rows[rb, 0], cols[0, cb]
         gap_a = (gr_a - nr[rb, cb]) ** 2 + (gc_a - nc[rb, cb]) ** 2 - d2[ra, ca]
