@@ -187,3 +187,15 @@ def test_cli_accepts_a_shipped_hm3d_name(tmp_path):
 def test_cli_refuses_bad_parameters(tmp_path):
     p = run_cli("interpret", "hm3d_9", "--out", tmp_path / "o", "--beams", "3")
     assert p.returncode == 2 and "beams" in p.stderr and not (tmp_path / "o").exists()
+
+
+def test_edge_polylines_run_between_their_nodes():
+    g = interpret(load_hm3d("hm3d_9")).graph
+    for u, v, d in g.edges(data=True):
+        p = np.array(d["polyline"])
+        if not len(p):
+            continue
+        ends = np.array([[g.nodes[u]["x"], g.nodes[u]["y"]], [g.nodes[v]["x"], g.nodes[v]["y"]]])
+        gap = min(np.hypot(*(p[0] - ends[0])) + np.hypot(*(p[-1] - ends[1])),
+                  np.hypot(*(p[0] - ends[1])) + np.hypot(*(p[-1] - ends[0])))
+        assert gap < 3.0, (u, v, gap)

@@ -201,17 +201,20 @@ def _build_graph(sites, distance, edges) -> nx.Graph:
 
 
 def _merge(g: nx.Graph, keep, drop) -> None:
-    """Contract node ``drop`` into ``keep``, joining polylines and adding the offset."""
-    kx, ky = g.nodes[keep]["x"], g.nodes[keep]["y"]
-    dx, dy = g.nodes[drop]["x"], g.nodes[drop]["y"]
-    hop = float(np.hypot(kx - dx, ky - dy))
+    """Contract node ``drop`` into ``keep``: each of its edges now runs keep -> drop -> neighbour."""
+    k = [g.nodes[keep]["x"], g.nodes[keep]["y"]]
+    d = [g.nodes[drop]["x"], g.nodes[drop]["y"]]
+    hop = float(np.hypot(k[0] - d[0], k[1] - d[1]))
     for nbr, data in list(g[drop].items()):
         if nbr == keep:
             continue
         length = data["length"] + hop
         if g.has_edge(keep, nbr) and g.edges[keep, nbr]["length"] <= length:
             continue
-        g.add_edge(keep, nbr, length=length, polyline=[[dx, dy]] + data["polyline"])
+        poly = data["polyline"]
+        if poly and np.hypot(*np.subtract(poly[-1], d)) < np.hypot(*np.subtract(poly[0], d)):
+            poly = poly[::-1]                            # orient it to start at the dropped node
+        g.add_edge(keep, nbr, length=length, polyline=[k] + poly)
     g.remove_node(drop)
 
 
