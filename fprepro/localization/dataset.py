@@ -45,7 +45,7 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan, clearance
 from fprepro.floorplan.raycast import virtual_ranges
 from fprepro.paths import cache_dir, config_hash
-from fprepro.scan import DEFAULT_BEAMS, Scan, beam_angles, scan_image
+from fprepro.scan import DEFAULT_BEAMS, Scan, beam_angles, scan_images
 
 EVALUATION_SCENES = ("hm3d_1", "hm3d_5", "hm3d_9")
 TRAIN_HM3D = ("hm3d_2", "hm3d_3", "hm3d_4", "hm3d_6", "hm3d_7", "hm3d_8")
@@ -304,10 +304,6 @@ def rotate_ranges(ranges: np.ndarray, shift: np.ndarray) -> np.ndarray:
 
 def render(ranges: np.ndarray, max_range, hit: np.ndarray | None = None, size: int = 64) -> np.ndarray:
     """Scan images ``(b, size, size)`` float32 through the shared renderer :func:`fprepro.scan.scan_image`."""
-    b = ranges.shape[0]
-    mr = np.broadcast_to(np.asarray(max_range, float), (b,))
-    out = np.empty((b, size, size), np.float32)
-    for i in range(b):
-        s = Scan(ranges[i], float(mr[i]), "px", 0.0, None if hit is None else hit[i])
-        out[i] = scan_image(s, size).image
-    return out
+    mr = np.broadcast_to(np.asarray(max_range, float), (ranges.shape[0],))
+    return scan_images([Scan(r, float(m), "px", 0.0, None if hit is None else hit[i])
+                        for i, (r, m) in enumerate(zip(ranges, mr))], size)

@@ -25,7 +25,7 @@ import torch
 
 from fprepro.errors import FpreproError
 from fprepro.paths import DATA
-from fprepro.scan import Scan, scan_image
+from fprepro.scan import Scan, scan_images
 
 WEIGHTS = DATA / "encoder.pt"
 CARD = DATA / "encoder_card.json"
@@ -62,9 +62,7 @@ class TorchScanEncoder:
         return np.concatenate(out) if out else np.zeros((0, self.dim), np.float32)
 
     def embed_scans(self, scans: Sequence[Scan]) -> np.ndarray:
-        imgs = np.stack([scan_image(s, self.size).image for s in scans]) if len(scans) else \
-            np.zeros((0, self.size, self.size), np.float32)
-        return self.embed_images(imgs)
+        return self.embed_images(scan_images(list(scans), self.size))
 
 
 def load_encoder(weights: Path | str = WEIGHTS, card: Path | str | None = None) -> TorchScanEncoder:
