@@ -1,11 +1,10 @@
 """Known-answer tests of the Floorplan Interpreter (paper III-A)."""
 import json
-import subprocess
-import sys
 
 import networkx as nx
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.ftg import extract_ftg
@@ -116,6 +115,26 @@ def test_generated_plans_give_connected_ftg(plan):
     assert nx.is_connected(g)
 
 
+@pytest.mark.parametrize("seed", [5003, 5004])
+def test_architectural_sheet_keeps_every_room_reachable(seed):
+    from scipy import ndimage
+    from fprepro.floorplan.drawing import architectural_image, architectural_plans
+    plan = generated_plans([seed])[0]
+    sheet = architectural_plans([seed])[0]
+    assert np.array_equal(architectural_image(plan, seed), architectural_image(plan, seed))
+    marks = plan.free & ~sheet.free
+    assert marks.sum() > 200                                   # labels, door leaves, windows were drawn
+    labels, _ = ndimage.label(sheet.free)
+    w = plan.meta["spec"]["wall"]
+    inside = {labels[y0 + 3 * w, x0 + 3 * w] for x0, y0, x1, y1 in plan.meta["rooms"]}
+    assert len(inside) == 1 and 0 not in inside                # thin marks never close a room off
+    g = interpret(sheet).graph
+    xy = np.array([[g.nodes[v]["x"], g.nodes[v]["y"]] for v in g.nodes])
+    region = labels[xy[:, 1].astype(int), xy[:, 0].astype(int)]
+    main = g.subgraph([v for v, r in zip(g.nodes, region) if r in inside])
+    assert main.number_of_nodes() >= len(plan.meta["rooms"]) and nx.is_connected(main)
+
+
 def test_generator_is_deterministic():
     a = generate_plan(PlanSpec(seed=11)).free
     b = generate_plan(PlanSpec(seed=11)).free
@@ -147,10 +166,6 @@ def test_colour_image_loads(tmp_path):
     cv2.imwrite(str(tmp_path / "c.jpg"), img)
     plan = load_floorplan(tmp_path / "c.jpg")
     assert plan.free[40, 40] and not plan.free[2, 2]
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "fprepro", *map(str, args)], capture_output=True, text=True)
 
 
 def test_cli_interpret_writes_outputs(tmp_path):

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from fprepro.errors import FpreproError
+from helpers import run_cli
 from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.interpreter import interpret
 from fprepro.geometry import Pose2D
@@ -92,3 +93,63 @@ def test_corruptions_are_seeded_and_shorten_or_scale():
     assert ranges.shape == (4, 360) and (ranges <= cmax[:, None] + 1e-9).all()
     scale = ranges.max(1) / 50.0
     assert (scale > 0.5 * 0.6 * 0.95).all() and (scale < 2.0 * 1.05 * 1.05).all()
+
+
+def test_node_regions_lie_in_their_nodes_regions(plan_and_graph):
+    from scipy.spatial import cKDTree
+    from fprepro.floorplan.io import clearance
+    from fprepro.localization.retrieval import node_positions, node_regions
+    plan, it = plan_and_graph
+    _, xy = node_positions(it.graph)
+    pts, owner = node_regions(plan.free, xy, 6)
+    assert len(pts) == len(owner) and np.all(np.diff(owner) >= 0)
+    assert np.bincount(owner, minlength=len(xy)).max() <= 6
+    r, c = np.floor(pts[:, 1]).astype(int), np.floor(pts[:, 0]).astype(int)
+    assert plan.free[r, c].all() and (clearance(plan.free)[r, c] >= 2).all()
+    assert np.array_equal(cKDTree(xy).query(pts)[1], owner)        # the closest node owns each reference
+    for i in np.unique(owner):                                      # farthest-point: spread, node not repeated
+        p = pts[owner == i]
+        assert np.linalg.norm(p - xy[i], axis=1).min() > 1.0
+    again = node_regions(plan.free, xy, 6)
+    assert np.array_equal(again[0], pts) and np.array_equal(again[1], owner)
+    assert node_regions(plan.free, xy, 0)[0].shape == (0, 2)
+
+
+def test_region_score_is_the_best_reference_of_a_node():
+    emb = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.6, 0.8, 0]], np.float32)
+    idx = NodeIndex([7, 8], np.array([[0.0, 0], [10, 0]]), emb, owner=np.array([0, 0, 1, 1]))
+    s = idx.scores(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], np.float32))
+    assert np.allclose(s, [[1.0, 0.8], [0.0, 1.0]])
+    top, score = idx.rank(np.array([0.0, 0.6, 0.8], np.float32), 2)
+    assert top[0].tolist() == [1, 0] and np.allclose(score[0], [0.8, 0.6])
+
+
+def test_region_embeddings_on_the_graph_and_self_retrieval(encoder, plan_and_graph):
+    plan, it = plan_and_graph
+    add_node_embeddings(it.graph, plan.free, encoder, region_samples=4)
+    data = list(it.graph.nodes(data=True))
+    assert all(d["f_region"].shape == (len(d["region_xy"]), 128) and len(d["region_xy"]) <= 4 for _, d in data)
+    index = NodeIndex.from_graph(it.graph)
+    assert len(index.embeddings) == len(data) + sum(len(d["region_xy"]) for _, d in data)
+    scans = it.scans()
+    for i in range(0, len(data), max(1, len(data) // 6)):
+        top = retrieve(it.graph, scans[i], encoder, k=1)
+        assert top[0][0] == data[i][0] and top[0][1] == pytest.approx(1.0, abs=1e-4)
+    add_node_embeddings(it.graph, plan.free, encoder)               # back to one scan per node
+    assert not any("f_region" in d for _, d in it.graph.nodes(data=True))
+
+
+def test_eval_retrieval_cli_json_and_bad_arguments(tmp_path):
+    import cv2
+    path = tmp_path / "plan.png"
+    cv2.imwrite(str(path), generated_plans([4244])[0].image())
+    p = run_cli("eval-retrieval", "--floorplan", path, "--queries", "20", "--region-samples", "4", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert {"queries", "nodes", "top1", "top5", "top10"} <= set(out) and out["queries"] == 20
+    assert 0 <= out["top1"] <= out["top5"] <= out["top10"] <= 1
+    for bad in (["--region-samples", "-1"], ["--queries", "0"]):
+        p = run_cli("eval-retrieval", "--floorplan", path, *bad)
+        assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    p = run_cli("eval-retrieval", "--floorplan", tmp_path / "missing.png")
+    assert p.returncode == 2 and "missing.png" in p.stderr

@@ -1,10 +1,9 @@
 """Known-answer tests of perception (paper III-B): egocentric map, waypoints, outer boundary."""
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D
@@ -163,10 +162,6 @@ def test_perception_step_on_a_simulated_frame():
     assert res.outer_boundary.ranges.min() == pytest.approx(3.0, abs=0.1)
     assert len(res2.waypoints) >= 1 and res2.odom.x > 0.03
     assert res2.flat.free.sum() > 1000
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "fprepro", *map(str, args)], capture_output=True, text=True)
 
 
 def test_perceive_cli_json_and_bad_arguments(tmp_path):

@@ -65,8 +65,8 @@ def default_prune_radius(shape: tuple[int, int]) -> float:
 
 
 def main_gvd_pieces(gvd: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """Keep, in each free-space region, only its largest 8-connected GVD piece."""
-    pieces, n = ndimage.label(gvd, EIGHT)
+    """Keep, in each free-space region (4-connected), only its largest 4-connected GVD piece."""
+    pieces, n = ndimage.label(gvd)          # 4-connected, like the GVD and the free regions
     if n == 0:
         return gvd
     regions = ndimage.label(free)[0]
@@ -112,7 +112,7 @@ def _vertices(gvd: np.ndarray, distance: np.ndarray, tip_clearance: float | None
     if tip_clearance is not None:
         vpix |= gvd & (w4 <= 1) & (distance >= tip_clearance)
     vlab, nv = ndimage.label(vpix, EIGHT)
-    pieces, npieces = ndimage.label(gvd, EIGHT)
+    pieces, npieces = ndimage.label(gvd)
     has_vertex = np.zeros(npieces + 1, bool)
     has_vertex[pieces[vpix]] = True
     rr, cc = np.nonzero(gvd)

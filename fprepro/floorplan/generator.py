@@ -73,15 +73,18 @@ def _shared_wall(a: Rect, b: Rect, min_len: int):
     return None
 
 
-def _cut_door(img: np.ndarray, seg, spec: PlanSpec, rng: np.random.Generator) -> None:
+def _cut_door(img: np.ndarray, seg, spec: PlanSpec, rng: np.random.Generator) -> tuple[int, int, int, int]:
+    """Open a door gap in wall ``seg``; return the gap as ``(x0, y0, x1, y1)`` px (exclusive upper bounds)."""
     (x0, y0), (x1, y1) = seg
     margin = spec.wall + 2
     if x0 == x1:
         c = int(rng.integers(min(y0, y1) + margin, max(y0, y1) - margin - spec.door + 1))
-        img[c:c + spec.door, x0 - spec.wall:x0 + spec.wall + 1] = 255
+        gap = (x0 - spec.wall, c, x0 + spec.wall + 1, c + spec.door)
     else:
         c = int(rng.integers(min(x0, x1) + margin, max(x0, x1) - margin - spec.door + 1))
-        img[y0 - spec.wall:y0 + spec.wall + 1, c:c + spec.door] = 255
+        gap = (c, y0 - spec.wall, c + spec.door, y0 + spec.wall + 1)
+    img[gap[1]:gap[3], gap[0]:gap[2]] = 255
+    return gap
 
 
 def _outer_segments(rect: Rect, building: Rect, min_len: int):
@@ -152,6 +155,7 @@ def generate_plan(spec: PlanSpec = PlanSpec()) -> Floorplan:
              if (s := _shared_wall(rooms[i], rooms[j], min_len)) is not None]
     order = rng.permutation(len(pairs))
     parent = list(range(len(rooms)))
+    doors = []
 
     def find(i):
         while parent[i] != i:
@@ -164,15 +168,16 @@ def generate_plan(spec: PlanSpec = PlanSpec()) -> Floorplan:
         ri, rj = find(i), find(j)
         if ri != rj or rng.random() < 0.15:
             parent[ri] = rj
-            _cut_door(img, seg, spec, rng)
+            doors.append({"gap": _cut_door(img, seg, spec, rng), "exterior": False})
     outer = [s for r in rooms for s in _outer_segments(r, building, min_len)]
     for k in rng.permutation(len(outer))[:spec.exterior_doors]:
-        _cut_door(img, outer[k], spec, rng)
+        doors.append({"gap": _cut_door(img, outer[k], spec, rng), "exterior": True})
     _add_fixtures(img, [r for r in rooms], spec, rng)
     free = img > 127
     name = f"generated_{spec.seed}"
     validate(free, name)
-    return Floorplan(free, name, {"source": "generator", "spec": asdict(spec)})
+    return Floorplan(free, name, {"source": "generator", "spec": asdict(spec), "building": building,
+                                  "rooms": [tuple(map(int, r)) for r in rooms], "doors": doors})
 
 
 def generated_plans(seeds, **overrides) -> list[Floorplan]:

@@ -28,7 +28,8 @@ def run(args) -> dict:
     from fprepro.geometry import Pose2D
     from fprepro.localization.contrastive import info_nce
     from fprepro.localization.dataset import build_dataset
-    from fprepro.localization.retrieval import NodeIndex, add_node_embeddings, corrupted_queries, load_encoder
+    from fprepro.localization.retrieval import (REGION_SAMPLES, NodeIndex, add_node_embeddings,
+                                                corrupted_queries, load_encoder)
     from fprepro.localization.train import PairSampler, profile_config
     from fprepro.localization.model import ScanEncoder
     from fprepro.scan import scan_iou
@@ -36,7 +37,7 @@ def run(args) -> dict:
     enc = load_encoder()
     plan = load_hm3d(args.scene)
     it = interpret(plan)
-    add_node_embeddings(it.graph, plan.free, enc)
+    add_node_embeddings(it.graph, plan.free, enc, region_samples=REGION_SAMPLES)
     index = NodeIndex.from_graph(it.graph)
     _, queries = corrupted_queries(plan.free, args.repeats + 5, seed=0)
     times = []
@@ -74,6 +75,7 @@ def run(args) -> dict:
     ips = seen / (time.perf_counter() - t)
     med = float(np.median(times[5:]) * 1000)
     peer_ms = float(np.median(peer) * 1000)
-    return {"scene": args.scene, "nodes": len(index.nodes), "encode_rank_ms": round(med, 3),
+    return {"scene": args.scene, "nodes": len(index.nodes),
+            "references": int(len(index.embeddings)), "encode_rank_ms": round(med, 3),
             "peer_iou_rank_ms": round(peer_ms, 3), "peer_over_ours": round(peer_ms / med, 2),
             "train_images_per_s": round(ips, 1)}

@@ -8,7 +8,8 @@
 - ``eval-retrieval --floorplan IMAGE``: FTG of any floorplan image with node
   embeddings from the shipped encoder, ``N`` random free poses, query scans
   there with a random rotation, a scale factor in [0.5, 2] and seeded
-  furniture-like occlusions; prints top-1/5/10 accuracy.
+  furniture-like occlusions; prints top-1/5/10 accuracy.  ``--region-samples M``
+  reference scans per node region (default 32; 0: the paper's one scan per node).
 """
 from __future__ import annotations
 
@@ -40,6 +41,9 @@ def add_commands(sub) -> None:
     e.add_argument("--floorplan", required=True, metavar="IMAGE", help="floorplan image (free space bright)")
     e.add_argument("--queries", type=int, default=100, metavar="N", help="number of query poses (default 100)")
     e.add_argument("--seed", type=int, default=0, metavar="S", help="seed of poses and corruptions (default 0)")
+    e.add_argument("--region-samples", type=int, default=None, metavar="M",
+                   help="reference scans per node region, node score = best over them (default 32; "
+                        "0: the paper's one virtual scan per node)")
     e.add_argument("--weights", default=None, metavar="PT", help="encoder weights (default data/encoder.pt)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=run_eval_retrieval)
@@ -67,16 +71,20 @@ def run_train(args) -> int:
 def run_eval_retrieval(args) -> int:
     from fprepro.floorplan.interpreter import interpret
     from fprepro.floorplan.io import load_floorplan
-    from fprepro.localization.retrieval import WEIGHTS, evaluate_retrieval, load_encoder
+    from fprepro.localization.retrieval import REGION_SAMPLES, WEIGHTS, evaluate_retrieval, load_encoder
     if args.queries < 1:
         raise FpreproError(f"--queries must be at least 1, got {args.queries}")
+    region = REGION_SAMPLES if args.region_samples is None else args.region_samples
+    if region < 0:
+        raise FpreproError(f"--region-samples must be 0 or more, got {region}")
     plan = load_floorplan(args.floorplan)
     encoder = load_encoder(args.weights or WEIGHTS)
     it = interpret(plan)
     if it.graph.number_of_nodes() == 0:
         raise FpreproError(f"{args.floorplan}: the plan gave no FTG nodes; check the image")
-    r = evaluate_retrieval(plan.free, it.graph, encoder, args.queries, args.seed, kmax=20)
-    r = {"queries": r["queries"], "nodes": r["nodes"], "top1": r["top1"], "top5": r["top5"], "top10": r["top10"]}
+    r = evaluate_retrieval(plan.free, it.graph, encoder, args.queries, args.seed, kmax=20, region_samples=region)
+    r = {"queries": r["queries"], "nodes": r["nodes"], "top1": r["top1"], "top5": r["top5"], "top10": r["top10"],
+         "region_samples": region}
     if args.json:
         print(json.dumps(r))
     else:

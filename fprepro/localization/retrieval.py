@@ -7,6 +7,15 @@ similarity ``s = f_query . f_learn`` are returned with their scores.  Top-K
 accuracy (Fig. 10(b)): a query is a hit when the node closest to the true
 position is among the top ``K``.
 
+Extension beyond the paper (the kit's default, ``region_samples`` > 0): a node
+stands for its *region* -- the free cells closer to it than to any other node,
+exactly the places whose queries count as hits for it -- so each node also
+keeps ``f_region``, the embeddings of up to ``region_samples`` virtual scans
+at farthest-point samples of its region (:func:`node_regions`; floorplan
+pixels only, no scale), and a node's score is the maximum cosine similarity
+over ``f_learn`` and ``f_region``.  ``region_samples=0`` is the paper's one
+scan per node.
+
 Any encoder can be plugged in: it must satisfy :class:`SceneEncoder` -- a
 ``dim`` attribute and ``embed_scans(scans) -> (n, dim)`` unit-norm float32
 rows, whatever the scans' unit, scale and orientation.  :class:`TorchScanEncoder`
@@ -29,6 +38,7 @@ from fprepro.scan import Scan, scan_images
 
 WEIGHTS = DATA / "encoder.pt"
 CARD = DATA / "encoder_card.json"
+REGION_SAMPLES = 32          # reference scans per node region (0: the paper's f_learn only)
 
 
 @runtime_checkable
@@ -106,12 +116,59 @@ def node_scans(free: np.ndarray, xy: np.ndarray, beams: int = 360) -> list[Scan]
     return virtual_scans(free, xy, beams)
 
 
+def node_regions(free: np.ndarray, node_xy: np.ndarray, samples: int, min_clearance_px: float = 2.0,
+                 min_spacing_px: float = 1.0, stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Reference points of every node's region: ``(points (R, 2) px, owner node index (R,))``.
+
+    A node's region is the free cells with clearance >= ``min_clearance_px`` closer (Euclidean) to it
+    than to any other node.  Its references are up to ``samples`` farthest-point samples of the region,
+    seeded by the node itself (which is not repeated), found for all nodes at once; sampling of a region
+    stops when its farthest cell is within ``min_spacing_px`` of a chosen one.  Candidates are the cells
+    on a grid of ``stride`` px (references need not be denser).  Deterministic.
+    """
+    from scipy.spatial import cKDTree
+    from fprepro.floorplan.io import clearance
+    node_xy = np.asarray(node_xy, float).reshape(-1, 2)
+    grid = np.zeros(free.shape, bool)
+    grid[::stride, ::stride] = True
+    rows, cols = np.nonzero(grid & free & (clearance(free) >= min_clearance_px))
+    if samples <= 0 or rows.size == 0 or len(node_xy) == 0:
+        return np.zeros((0, 2)), np.zeros(0, int)
+    pts = np.stack([cols + 0.5, rows + 0.5], axis=1)
+    owner = cKDTree(node_xy).query(pts)[1]
+    order = np.argsort(owner, kind="stable")
+    pts, owner = pts[order], owner[order]
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    group = np.cumsum(np.r_[False, owner[1:] != owner[:-1]])          # region index of every cell
+    d = np.linalg.norm(pts - node_xy[owner], axis=1)                   # distance to the nearest reference
+    chosen = []
+    for _ in range(samples):
+        far = np.maximum.reduceat(d, starts)
+        cand = np.flatnonzero((d == far[group]) & (d > min_spacing_px))
+        if cand.size == 0:
+            break
+        first = cand[np.unique(group[cand], return_index=True)[1]]
+        chosen.append(first)
+        newest = np.full((len(starts), 2), np.nan)
+        newest[group[first]] = pts[first]
+        near = newest[group]
+        upd = np.flatnonzero(np.isfinite(near[:, 0]))
+        d[upd] = np.minimum(d[upd], np.hypot(*(pts[upd] - near[upd]).T))
+    if not chosen:
+        return np.zeros((0, 2)), np.zeros(0, int)
+    idx = np.concatenate(chosen)
+    idx = idx[np.argsort(owner[idx], kind="stable")]
+    return pts[idx], owner[idx]
+
+
 def add_node_embeddings(ftg, free: np.ndarray, encoder: SceneEncoder, beams: int = 360,
-                        rotations: int = 1) -> np.ndarray:
+                        rotations: int = 1, region_samples: int = 0) -> np.ndarray:
     """Set ``f_learn`` on every FTG node (its virtual scan's embedding); return the ``(n, dim)`` matrix.
 
     ``rotations > 1``: ``f_learn`` is the normalised mean embedding of the node's virtual scan turned
     by ``rotations`` evenly spaced angles (a rotation-averaged descriptor; the query side is unchanged).
+    ``region_samples > 0``: every node also gets ``f_region`` ``(m, dim)`` and ``region_xy`` ``(m, 2)`` px,
+    the embeddings of virtual scans at :func:`node_regions` (``m <= region_samples``, possibly 0).
     """
     import networkx as nx
     graph = ftg if isinstance(ftg, nx.Graph) else ftg.graph
@@ -126,16 +183,30 @@ def add_node_embeddings(ftg, free: np.ndarray, encoder: SceneEncoder, beams: int
     emb = (emb / np.linalg.norm(emb, axis=1, keepdims=True)).astype(np.float32)
     for n, e in zip(nodes, emb):
         graph.nodes[n]["f_learn"] = e
+        graph.nodes[n].pop("f_region", None)
+        graph.nodes[n].pop("region_xy", None)
+    if region_samples > 0:
+        ref_xy, owner = node_regions(free, xy, region_samples)
+        ref = encoder.embed_scans(node_scans(free, ref_xy, beams)) if len(ref_xy) else np.zeros((0, encoder.dim))
+        for i, n in enumerate(nodes):
+            mine = owner == i
+            graph.nodes[n]["f_region"] = np.asarray(ref[mine], np.float32).reshape(-1, encoder.dim)
+            graph.nodes[n]["region_xy"] = ref_xy[mine].reshape(-1, 2)
     return emb
 
 
 @dataclass(frozen=True)
 class NodeIndex:
-    """Node ids, positions and ``f_learn`` embeddings, ready for ranking."""
+    """Node ids, positions and reference embeddings, ready for ranking.
+
+    ``embeddings`` ``(R, dim)`` rows belong to node ``owner[r]`` (sorted; ``None``: row ``i`` is node ``i``).
+    A node's score is the maximum cosine similarity over its rows.
+    """
 
     nodes: list
     xy: np.ndarray
     embeddings: np.ndarray
+    owner: np.ndarray | None = None
 
     @staticmethod
     def from_graph(graph) -> "NodeIndex":
@@ -143,14 +214,25 @@ class NodeIndex:
         missing = [n for n in nodes if "f_learn" not in graph.nodes[n]]
         if missing:
             raise FpreproError(f"{len(missing)} FTG nodes have no f_learn; call add_node_embeddings first")
-        return NodeIndex(nodes, xy, np.stack([graph.nodes[n]["f_learn"] for n in nodes]).astype(np.float32))
+        rows = [np.vstack([graph.nodes[n]["f_learn"][None], graph.nodes[n].get("f_region", np.zeros((0, 0)))
+                           .reshape(-1, len(graph.nodes[n]["f_learn"]))]) for n in nodes]
+        owner = np.repeat(np.arange(len(nodes)), [len(r) for r in rows])
+        return NodeIndex(nodes, xy, np.concatenate(rows).astype(np.float32),
+                         owner if len(owner) > len(nodes) else None)
+
+    def scores(self, query: np.ndarray) -> np.ndarray:
+        """``(n_queries, n_nodes)``: each node's best cosine similarity over its reference rows."""
+        s = np.atleast_2d(query) @ self.embeddings.T
+        if self.owner is None:
+            return s
+        starts = np.flatnonzero(np.r_[True, self.owner[1:] != self.owner[:-1]])
+        return np.maximum.reduceat(s, starts, axis=1)
 
     def rank(self, query: np.ndarray, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Indices (into ``nodes``) and cosine scores of the top ``k`` nodes for each query row."""
-        q = np.atleast_2d(query)
-        s = q @ self.embeddings.T
+        """Indices (into ``nodes``) and scores of the top ``k`` nodes for each query row."""
+        s = self.scores(query)
         k = s.shape[1] if k is None else min(k, s.shape[1])
-        part = np.argpartition(-s, k - 1, axis=1)[:, :k] if k < s.shape[1] else np.tile(np.arange(s.shape[1]), (len(q), 1))
+        part = np.argpartition(-s, k - 1, axis=1)[:, :k] if k < s.shape[1] else np.tile(np.arange(s.shape[1]), (len(s), 1))
         ps = np.take_along_axis(s, part, 1)
         order = np.argsort(-ps, axis=1, kind="stable")
         idx = np.take_along_axis(part, order, 1)
@@ -168,7 +250,7 @@ def topk_hits(index: NodeIndex, query_emb: np.ndarray, true_xy: np.ndarray, kmax
     """``(n_queries, kmax)`` bool: the node closest to the true position is within the top ``K`` (K=1..kmax)."""
     d = np.linalg.norm(true_xy[:, None, :] - index.xy[None, :, :], axis=2)
     closest = np.argmin(d, axis=1)
-    s = query_emb @ index.embeddings.T
+    s = index.scores(query_emb)
     rank = (s > s[np.arange(len(s)), closest][:, None]).sum(1)        # 0 = best
     return rank[:, None] < np.arange(1, kmax + 1)[None, :]
 
@@ -191,10 +273,12 @@ def corrupted_queries(free: np.ndarray, n: int, seed: int, corruption=None, min_
 
 
 def evaluate_retrieval(free: np.ndarray, graph, encoder: SceneEncoder, queries: int = 200, seed: int = 0,
-                       kmax: int = 20, observations=None, rotations: int = 1) -> dict:
+                       kmax: int = 20, observations=None, rotations: int = 1,
+                       region_samples: int = REGION_SAMPLES) -> dict:
     """Top-K accuracy (K = 1..kmax) on one plan. ``observations``: ``(true_xy, scans)``; default corrupted
-    virtual scans.  Node embeddings are (re)computed with ``rotations`` (see :func:`add_node_embeddings`)."""
-    add_node_embeddings(graph, free, encoder, rotations=rotations)
+    virtual scans.  Node embeddings are (re)computed with ``rotations`` and ``region_samples``
+    (see :func:`add_node_embeddings`; 0 is the paper's one scan per node)."""
+    add_node_embeddings(graph, free, encoder, rotations=rotations, region_samples=region_samples)
     index = NodeIndex.from_graph(graph)
     xy, scans = observations if observations is not None else corrupted_queries(free, queries, seed)
     hits = topk_hits(index, encoder.embed_scans(scans), np.asarray(xy, float), kmax)
@@ -257,12 +341,15 @@ def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
 
 def evaluation_scene_metrics(encoder: SceneEncoder, scenes: Sequence[str] = ("hm3d_1", "hm3d_5", "hm3d_9"),
                              queries: int = 300, seed: int = 0, kmax: int = 20, progress: bool = False,
-                             sources: Sequence[str] = ("world", "virtual")) -> dict:
-    """Top-K curves (K = 1..kmax) on the evaluation scenes.
+                             sources: Sequence[str] = ("world", "virtual"),
+                             region_samples: Sequence[int] = (REGION_SAMPLES, 0)) -> dict:
+    """Top-K curves (K = 1..kmax) on the evaluation scenes, for every observation source and node descriptor.
 
     ``world``: outer boundaries from the cluttered pybullet world at true poses
     (:func:`fprepro.eval.retrieval.world_observations`); ``virtual``:
     corrupted virtual scans at random free poses (:func:`corrupted_queries`).
+    Keys ``"<source>"`` for the first of ``region_samples`` (the kit's default), ``"<source>_regionM"`` for
+    the others (``M = 0``: the paper's one scan per node).
     """
     from tqdm.auto import tqdm
     from fprepro.floorplan.hm3d import load_hm3d
@@ -272,16 +359,22 @@ def evaluation_scene_metrics(encoder: SceneEncoder, scenes: Sequence[str] = ("hm
     for src in sources:
         if src == "world" and observation_source() != "world":
             continue
-        res = {}
+        res = {m: {} for m in region_samples}
         for i, name in enumerate(tqdm(scenes, desc=f"evaluation scenes ({src})", disable=not progress)):
             plan = load_hm3d(name)
             it = interpret(plan)
             obs = world_observations(name, queries, seed + i) if src == "world" else None
-            res[name] = evaluate_retrieval(plan.free, it.graph, encoder, queries, seed + i, kmax, obs)
-        res["mean_top10"] = float(np.mean([res[n]["top10"] for n in scenes]))
-        out[src] = res
+            for m in region_samples:
+                res[m][name] = evaluate_retrieval(plan.free, it.graph, encoder, queries, seed + i, kmax, obs,
+                                                  region_samples=m)
+        for j, m in enumerate(region_samples):
+            res[m]["mean_top10"] = float(np.mean([res[m][n]["top10"] for n in scenes]))
+            res[m]["region_samples"] = int(m)
+            out[src if j == 0 else f"{src}_region{m}"] = res[m]
     out["observations"] = {"world": "outer boundaries (perception) of LiDAR frames in the cluttered pybullet "
                                     "world at seeded free poses, random headings",
                            "virtual": "virtual scans at random free poses with rotation, scale 0.5-2, "
-                                      "furniture-like occlusions, crops"}
+                                      "furniture-like occlusions, crops",
+                           "region": "region_samples reference scans per node region (0: one scan per node, "
+                                     "the paper's f_learn)"}
     return out

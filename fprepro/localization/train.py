@@ -45,7 +45,7 @@ class TrainConfig:
     ae_steps: int | None = 100              # stage-1 steps per epoch (None: one pass over the scans)
     ae_batch: int = 64
     ae_lr: float = 2e-3
-    contrastive_epochs: int = 20
+    contrastive_epochs: int = 32
     batch_pairs: int = 128
     plans_per_batch: int = 8
     contrastive_lr: float = 1e-3
