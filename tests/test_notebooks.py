@@ -3,6 +3,9 @@
 A notebook's assertions check its section's claims, so a notebook run is a test.
 """
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -24,3 +27,9 @@ def test_notebooks_are_committed_without_outputs():
         assert not any(c.get("outputs") for c in nb.cells if c.cell_type == "code"), book.name
         tags = [c.metadata.get("tags", []) for c in nb.cells if c.cell_type == "code"]
         assert ["parameters"] in tags, f"{book.name} has no cell tagged parameters"
+
+
+def test_notebooks_are_clean_and_ids_stable():
+    tool = Path(__file__).resolve().parent.parent / "tools" / "clean_notebooks.py"
+    p = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
