@@ -106,7 +106,8 @@ def test_node_regions_lie_in_their_nodes_regions(plan_and_graph):
     assert np.bincount(owner, minlength=len(xy)).max() <= 6
     r, c = np.floor(pts[:, 1]).astype(int), np.floor(pts[:, 0]).astype(int)
     assert plan.free[r, c].all() and (clearance(plan.free)[r, c] >= 2).all()
-    assert np.array_equal(cKDTree(xy).query(pts)[1], owner)        # the closest node owns each reference
+    nearest = cKDTree(xy).query(pts)[0]                             # the closest node owns each reference
+    assert np.allclose(np.linalg.norm(pts - xy[owner], axis=1), nearest)
     for i in np.unique(owner):                                      # farthest-point: spread, node not repeated
         p = pts[owner == i]
         assert np.linalg.norm(p - xy[i], axis=1).min() > 1.0
