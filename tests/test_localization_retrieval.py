@@ -154,3 +154,17 @@ def test_eval_retrieval_cli_json_and_bad_arguments(tmp_path):
         assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
     p = run_cli("eval-retrieval", "--floorplan", tmp_path / "missing.png")
     assert p.returncode == 2 and "missing.png" in p.stderr
+
+
+def test_pair_similarities_label_pairs_by_iou(encoder, plan_and_graph):
+    from fprepro.eval.retrieval import world_pair_similarities
+    from fprepro.localization.dataset import sample_free_points, scans_at
+    plan, _ = plan_and_graph
+    xy = sample_free_points(plan.free, 30, np.random.default_rng(3))
+    ps = scans_at(plan, xy, DatasetConfig())
+    own = [Scan(r, ps.max_range) for r in ps.ranges]               # observations = the clean scans themselves
+    pos, neg = world_pair_similarities(plan, xy, own, encoder)
+    lab = ps.labels(DatasetConfig())
+    assert pos.size == (lab == 1).sum() >= 30 and neg.size == (lab == 0).sum() > 0
+    assert (np.isclose(pos, 1.0, atol=1e-4)).sum() >= 30             # every scan against itself
+    assert pos.mean() > neg.mean()

@@ -38,6 +38,23 @@ def world_observations(scene: str, n: int, seed: int = 0, beams: int = 360,
     return np.array(xy, float), scans
 
 
+def world_pair_similarities(plan, true_xy: np.ndarray, observations: list[Scan], encoder,
+                            config=None) -> tuple[np.ndarray, np.ndarray]:
+    """Fig. 10(a) with realistic observations: cosine similarities of positive and negative pairs.
+
+    A pair ``(i, j)`` is the clean virtual scan at true position ``i`` (what a floorplan node
+    would hold there) against the world observation taken at true position ``j``; its label is the
+    IoU of the virtual scans at ``i`` and ``j`` in the plan frame (IV-B.1 thresholds, as in training).
+    Returns ``(positive similarities, negative similarities)``; ``i = j`` pairs count as positives.
+    """
+    from fprepro.localization.dataset import DatasetConfig, scans_at
+    ps = scans_at(plan, true_xy, config or DatasetConfig())
+    labels = ps.labels(config or DatasetConfig())
+    nodes = encoder.embed_scans([Scan(r, ps.max_range, "px") for r in ps.ranges])
+    sim = nodes @ encoder.embed_scans(observations).T
+    return sim[labels == 1], sim[labels == 0]
+
+
 def observation_source() -> str:
     """``"world"`` when the pybullet world and the outer boundary are available, else ``"virtual"``."""
     try:

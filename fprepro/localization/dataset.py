@@ -178,6 +178,13 @@ def plan_scans(plan: Floorplan, n: int, rng: np.random.Generator, config: Datase
     """Scans at ``n`` random free poses of ``plan`` with their pairwise IoU."""
     clear = clearance(plan.free)
     xy = sample_free_points(plan.free, n, rng, config.min_clearance_px, clear)
+    return scans_at(plan, xy, config, clear)
+
+
+def scans_at(plan: Floorplan, xy: np.ndarray, config: DatasetConfig, clear: np.ndarray | None = None) -> PlanScans:
+    """Virtual scans (heading 0) at the given free positions ``xy`` px of ``plan``, with their pairwise IoU."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    clear = clearance(plan.free) if clear is None else clear
     max_range = float(np.hypot(*plan.free.shape))
     ranges = virtual_ranges(plan.free, xy, config.beams, max_range, clear)
     iou = pairwise_iou(ranges, xy, plan.free.shape, config.iou_cells)
