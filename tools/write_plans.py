@@ -15,8 +15,9 @@ import cv2
 
 from fprepro.floorplan.drawing import architectural_image
 from fprepro.floorplan.generator import generated_plans
+from fprepro.localization.dataset import DatasetConfig
 
-TRAINING_SEEDS = set(range(1000, 1030)) | {2000, 2001}
+TRAINING_SEEDS = set(DatasetConfig().train_seeds) | set(DatasetConfig().val_seeds)
 
 
 def main() -> int:

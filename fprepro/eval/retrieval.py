@@ -48,8 +48,9 @@ def world_pair_similarities(plan, true_xy: np.ndarray, observations: list[Scan],
     Returns ``(positive similarities, negative similarities)``; ``i = j`` pairs count as positives.
     """
     from fprepro.localization.dataset import DatasetConfig, scans_at
-    ps = scans_at(plan, true_xy, config or DatasetConfig())
-    labels = ps.labels(config or DatasetConfig())
+    config = config or DatasetConfig()
+    ps = scans_at(plan, true_xy, config)
+    labels = ps.labels(config)
     nodes = encoder.embed_scans([Scan(r, ps.max_range, "px") for r in ps.ranges])
     sim = nodes @ encoder.embed_scans(observations).T
     return sim[labels == 1], sim[labels == 0]

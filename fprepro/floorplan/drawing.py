@@ -86,7 +86,7 @@ def _windows(img: np.ndarray, building: tuple[int, int, int, int], wall: int, do
 
 def _labels(img: np.ndarray, rooms, wall: int, rng: np.random.Generator) -> None:
     """A room name, centred, as large as fits half the room's width."""
-    for k, (x0, y0, x1, y1) in enumerate(rooms):
+    for x0, y0, x1, y1 in rooms:
         name = ROOM_NAMES[int(rng.integers(len(ROOM_NAMES)))]
         w, h = x1 - x0 - 4 * wall, y1 - y0 - 4 * wall
         (tw, th), _ = cv2.getTextSize(name, cv2.FONT_HERSHEY_SIMPLEX, 1.0, 1)

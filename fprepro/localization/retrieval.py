@@ -214,8 +214,9 @@ class NodeIndex:
         missing = [n for n in nodes if "f_learn" not in graph.nodes[n]]
         if missing:
             raise FpreproError(f"{len(missing)} FTG nodes have no f_learn; call add_node_embeddings first")
-        rows = [np.vstack([graph.nodes[n]["f_learn"][None], graph.nodes[n].get("f_region", np.zeros((0, 0)))
-                           .reshape(-1, len(graph.nodes[n]["f_learn"]))]) for n in nodes]
+        rows = [np.vstack([graph.nodes[n]["f_learn"][None], *([graph.nodes[n]["f_region"]]
+                                                              if "f_region" in graph.nodes[n] else [])])
+                for n in nodes]
         owner = np.repeat(np.arange(len(nodes)), [len(r) for r in rows])
         return NodeIndex(nodes, xy, np.concatenate(rows).astype(np.float32),
                          owner if len(owner) > len(nodes) else None)

@@ -155,6 +155,26 @@ def _progress(iterable, desc, total, progress):
     return tqdm(iterable, desc=desc, total=total, disable=not progress, leave=False)
 
 
+def _epoch(step, steps: int, desc: str, progress: bool) -> tuple[list[float], int, float]:
+    """Run ``step()`` (returns ``(loss, images)``) ``steps`` times: losses, images seen, seconds."""
+    t0, losses, seen = time.time(), [], 0
+    for _ in _progress(range(steps), desc, steps, progress):
+        loss, n = step()
+        losses.append(loss)
+        seen += n
+    return losses, seen, time.time() - t0
+
+
+def _optimise(opt, loss: torch.Tensor, sched=None) -> float:
+    """One gradient step on ``loss``; its value."""
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    if sched is not None:
+        sched.step()
+    return float(loss.detach())
+
+
 def train(config: TrainConfig, dataset: ScanDataset | None = None, progress: bool = True,
           log=None) -> TrainResult:
     """Run stage 1 (autoencoder, L1) then stage 2 (InfoNCE) and return the encoder."""
@@ -166,25 +186,24 @@ def train(config: TrainConfig, dataset: ScanDataset | None = None, progress: boo
     result = TrainResult(model.encoder, config, ds.hash)
     say = log or (lambda s: None)
     n_train = ds.n_train
+
+    def record(stage: str, epoch: int, losses: list[float], seen: int, dt: float, **extra) -> None:
+        h = {"stage": stage, "epoch": epoch + 1, "loss": float(np.mean(losses)), "seconds": dt,
+             "images_per_s": seen / dt, **extra}
+        result.history.append(h)
+        say(json.dumps(h))
+
     # ---- stage 1: autoencoder, pixel-wise L1
     opt = torch.optim.Adam(model.parameters(), lr=config.ae_lr)
     steps = config.ae_steps or config.steps_per_epoch or max(1, n_train // config.ae_batch)
+
+    def ae_step():
+        x = torch.from_numpy(ae_images(ds.train, config.ae_batch, config.encoder.size, rng, config.corruption))
+        return _optimise(opt, l1_reconstruction_loss(model, x)), len(x)
+
     for epoch in range(config.ae_epochs):
-        t0, losses, seen = time.time(), [], 0
         model.train()
-        for _ in _progress(range(steps), f"autoencoder epoch {epoch + 1}", steps, progress):
-            x = torch.from_numpy(ae_images(ds.train, config.ae_batch, config.encoder.size, rng, config.corruption))
-            loss = l1_reconstruction_loss(model, x)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            losses.append(float(loss.detach()))
-            seen += len(x)
-        dt = time.time() - t0
-        h = {"stage": "autoencoder", "epoch": epoch + 1, "loss": float(np.mean(losses)), "seconds": dt,
-             "images_per_s": seen / dt}
-        result.history.append(h)
-        say(json.dumps(h))
+        record("autoencoder", epoch, *_epoch(ae_step, steps, f"autoencoder epoch {epoch + 1}", progress))
     # ---- stage 2: InfoNCE fine-tuning of the encoder
     enc = model.encoder
     sampler = PairSampler(ds.train, config, rng)
@@ -193,28 +212,19 @@ def train(config: TrainConfig, dataset: ScanDataset | None = None, progress: boo
     total = config.contrastive_epochs * steps
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.contrastive_lr, total_steps=max(total, 2),
                                                 pct_start=0.1) if total > 1 else None
+
+    def contrastive_step():
+        x, neg, _ = sampler.batch()
+        return _optimise(opt, info_nce(enc(torch.from_numpy(x)), torch.from_numpy(neg), config.tau), sched), len(x)
+
     for epoch in range(config.contrastive_epochs):
-        t0, losses, seen = time.time(), [], 0
         enc.train()
-        for _ in _progress(range(steps), f"contrastive epoch {epoch + 1}", steps, progress):
-            x, neg, _ = sampler.batch()
-            z = enc(torch.from_numpy(x))
-            loss = info_nce(z, torch.from_numpy(neg), config.tau)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            if sched is not None:
-                sched.step()
-            losses.append(float(loss.detach()))
-            seen += len(x)
-        dt = time.time() - t0
-        h = {"stage": "contrastive", "epoch": epoch + 1, "loss": float(np.mean(losses)), "seconds": dt,
-             "images_per_s": seen / dt}
+        run = _epoch(contrastive_step, steps, f"contrastive epoch {epoch + 1}", progress)
+        extra = {}
         if ds.val:
             from fprepro.localization.retrieval import TorchScanEncoder, validation_metrics
-            h["val"] = validation_metrics(TorchScanEncoder(enc), ds.val, config, seed=config.seed)
-        result.history.append(h)
-        say(json.dumps(h))
+            extra["val"] = validation_metrics(TorchScanEncoder(enc), ds.val, config, seed=config.seed)
+        record("contrastive", epoch, *run, **extra)
     enc.eval()
     return result
 
