@@ -9,12 +9,19 @@ command -v "$PY" >/dev/null 2>&1 || PY=python3
 "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11), "fprepro needs Python 3.11, found " + sys.version.split()[0]'
 if [ ! -x .venv/bin/python ]; then "$PY" -m venv .venv; fi
 stamp=.venv/.fprepro-installed
+log=.venv/install.log
 want=$(cat requirements.txt pyproject.toml | sha256sum | cut -c1-16)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -r requirements.txt
-  .venv/bin/python -m pip install -q --no-deps -e .
+  echo "setting up .venv (pinned requirements; a few minutes the first time; log: $log)"
+  if ! { .venv/bin/python -m pip install -q --upgrade pip &&
+         .venv/bin/python -m pip install -q -r requirements.txt &&
+         .venv/bin/python -m pip install -q --no-deps -e .; } >"$log" 2>&1; then
+    tail -n 40 "$log" >&2
+    echo "error: setting up .venv failed; the whole log is $log" >&2
+    exit 1
+  fi
   echo "$want" > "$stamp"
+  echo ".venv ready"
 fi
 export MPLBACKEND=Agg
 case "${1:-}" in

@@ -9,12 +9,11 @@ line and exits with status 2.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
-import os
 import json
 import sys
 
+from fprepro.console import quiet_fds
 from fprepro.errors import FpreproError
 
 COMMAND_MODULES = (
@@ -30,28 +29,10 @@ BENCH_MODULES = {
 }
 
 
-@contextlib.contextmanager
-def _quiet_fds():
-    """Silence C-level prints while stage modules load (pybullet announces its build time)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    null = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(null, 1)
-        os.dup2(null, 2)
-        yield
-    finally:
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
-        for fd in saved + [null]:
-            os.close(fd)
-
-
 def _optional_module(name: str):
     """Import a stage's module; a stage that is not built yet contributes nothing."""
     try:
-        with _quiet_fds():
+        with quiet_fds():   # pybullet announces its build time on import
             return importlib.import_module(name)
     except ModuleNotFoundError as err:
         if err.name and name.startswith(err.name):

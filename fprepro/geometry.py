@@ -119,6 +119,11 @@ def pose_meters_to_pixels(pose: Pose2D, meters_per_pixel: float) -> Pose2D:
     return Pose2D(pose.x / s, pose.y / s, pose.theta)
 
 
-def pixel_centres(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Continuous floorplan coordinates ``(x, y)`` of the centres of pixels ``(row, col)``."""
-    return np.stack([np.asarray(cols, float) + 0.5, np.asarray(rows, float) + 0.5], axis=-1)
+def compose_pose(pose: Pose2D, delta: Pose2D) -> Pose2D:
+    """Pose composition ``pose ⊕ delta`` (a rigid motion is a :class:`Similarity2D` of scale 1)."""
+    return Similarity2D(1.0, pose.theta, (pose.x, pose.y)).apply_pose(delta)
+
+
+def relative_pose(a: Pose2D, b: Pose2D) -> Pose2D:
+    """``a ⊖ b``: the motion ``d`` with ``b ⊕ d = a``."""
+    return Similarity2D(1.0, b.theta, (b.x, b.y)).inverse().apply_pose(a)

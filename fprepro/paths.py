@@ -2,14 +2,20 @@
 
 - ``data/`` -- small shipped artifacts (trained encoder, the paper's numbers).
 - ``results/`` (``FPREPRO_RESULTS``) -- executed notebooks, figures, tables; ignored by git.
-- cache (``FPREPRO_CACHE``, default ``~/.cache/fprepro``) -- datasets keyed by a config hash.
+- cache (``FPREPRO_CACHE``, default ``~/.cache/fprepro``) -- datasets and recordings keyed by a hash
+  of their config *and* of the source code that produced them (:func:`code_version`), so a changed
+  raycaster or generator never reuses stale data.
 """
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import os
 from pathlib import Path
+from types import ModuleType
+
+from fprepro.errors import FpreproError
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "data"
@@ -41,6 +47,27 @@ def profile(default: str = "quick") -> str:
     """The run profile, ``quick`` or ``full``, from ``FPREPRO_PROFILE``."""
     p = os.environ.get("FPREPRO_PROFILE", default)
     if p not in ("quick", "full"):
-        from fprepro.errors import FpreproError
         raise FpreproError(f"FPREPRO_PROFILE must be 'quick' or 'full', got {p!r}")
     return p
+
+
+def code_version(*sources: ModuleType | object) -> str:
+    """A short hash of the source code of modules or functions (``inspect.getsource``), for cache keys.
+
+    Editing any of them -- a student's change to the raycaster, the generator, the simulator --
+    changes the key, so nothing cached from the old code is reused.
+    """
+    h = hashlib.sha256()
+    for src in sources:
+        h.update(getattr(src, "__qualname__", getattr(src, "__name__", repr(src))).encode())
+        h.update(inspect.getsource(src).encode())
+    return h.hexdigest()[:16]
+
+
+def file_sha256(path: Path | str) -> str:
+    """SHA-256 of a file (hex), read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()

@@ -6,8 +6,10 @@ as the ``profile`` parameter and as ``FPREPRO_PROFILE``.
 """
 from __future__ import annotations
 
+import json
 import os
 import time
+from pathlib import Path
 
 from fprepro.errors import FpreproError
 from fprepro.paths import NOTEBOOKS, results_dir
@@ -15,6 +17,14 @@ from fprepro.paths import NOTEBOOKS, results_dir
 
 def notebooks() -> list:
     return sorted(NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
+
+
+def notebook_parameters(book: Path, profile: str) -> dict:
+    """The papermill parameters for ``book``: ``profile`` if its ``parameters`` cell declares one
+    (a notebook without a quick/full difference has none)."""
+    cells = json.loads(Path(book).read_text())["cells"]
+    declared = "".join("".join(c["source"]) for c in cells if "parameters" in c["metadata"].get("tags", []))
+    return {"profile": profile} if "profile" in declared else {}
 
 
 def add_commands(sub) -> None:
@@ -29,7 +39,7 @@ def add_commands(sub) -> None:
 
 
 def run_reproduce(args) -> int:
-    import papermill as pm
+    import papermill as pm   # loaded only for this command (it pulls in nbclient, jupyter)
     books = notebooks()
     if args.only:
         books = [b for b in books if b.name[:2] in set(args.only)]
@@ -39,7 +49,7 @@ def run_reproduce(args) -> int:
     os.environ["FPREPRO_PROFILE"] = args.profile
     for book in books:
         t = time.perf_counter()
-        pm.execute_notebook(str(book), str(out / book.name), parameters={"profile": args.profile},
+        pm.execute_notebook(str(book), str(out / book.name), parameters=notebook_parameters(book, args.profile),
                             cwd=str(book.parent), progress_bar=False, kernel_name="python3")
         print(f"{book.name}: ok in {time.perf_counter() - t:.0f} s -> {out / book.name}")
     print(f"{len(books)} notebooks executed; figures in {results_dir('figures')}")

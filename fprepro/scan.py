@@ -77,9 +77,8 @@ class Scan:
 
     def rotated(self, angle: float) -> "Scan":
         """The scan seen from a frame rotated by ``-angle``: beam layout kept, contents shifted."""
-        shift = angle / (2 * np.pi) * self.beams
-        k = int(np.round(shift))
-        return Scan(np.roll(self.ranges, k), self.max_range, self.unit, self.angle_min, np.roll(self.hit, k))
+        k = int(np.round(angle / (2 * np.pi) * self.beams))
+        return Scan(roll_beams(self.ranges, k), self.max_range, self.unit, self.angle_min, roll_beams(self.hit, k))
 
 
 def beam_angles(beams: int = DEFAULT_BEAMS, angle_min: float = 0.0) -> np.ndarray:
@@ -94,17 +93,36 @@ class ScanImage:
     image: np.ndarray
     pixels_per_unit: float
 
-    @property
-    def centre(self) -> tuple[float, float]:
-        h, w = self.image.shape
-        return (w / 2.0, h / 2.0)
+
+def roll_beams(ranges: np.ndarray, shift) -> np.ndarray:
+    """Beams moved ``shift`` places round the turn (a rotation of the scan frame by ``-2*pi*shift/n``).
+
+    ``ranges`` is one scan ``(n,)`` with an integer ``shift``, or a batch ``(b, n)`` with one shift per
+    row; beam ``i`` of the result is beam ``i - shift`` of the input (``np.roll``'s convention).
+    """
+    r = np.asarray(ranges)
+    n = r.shape[-1]
+    shift = np.asarray(shift)
+    idx = (np.arange(n) - shift[..., None]) % n
+    return np.take_along_axis(r, np.broadcast_to(idx, r.shape), -1)
+
+
+def normalisation_ranges(ranges: np.ndarray, hit: np.ndarray, quantile: float = 0.9) -> np.ndarray:
+    """The range :func:`scan_image` maps to ``radius_fraction * size``, per scan of a batch ``(b, n)``.
+
+    The ``quantile`` of the hit ranges; 1 where a scan has no hit (or the quantile is not positive).
+    """
+    r = np.where(np.asarray(hit, bool), np.asarray(ranges, np.float64), np.nan)
+    q = np.full(r.shape[0], np.nan)
+    some = np.isfinite(r).any(axis=1)
+    if some.any():
+        q[some] = np.nanquantile(r[some], quantile, axis=1)
+    return np.where(np.isfinite(q) & (q > 0), q, 1.0)
 
 
 def normalisation_range(scan: Scan, quantile: float = 0.9) -> float:
-    """The range that :func:`scan_image` maps to ``radius_fraction * size``."""
-    r = scan.ranges[scan.hit] if scan.hit.any() else np.minimum(scan.ranges, scan.max_range)
-    q = float(np.quantile(r, quantile)) if r.size else 0.0
-    return q if q > 0 else 1.0
+    """:func:`normalisation_ranges` of one scan."""
+    return float(normalisation_ranges(scan.ranges[None], scan.hit[None], quantile)[0])
 
 
 def scan_image(scan: Scan, size: int = SCAN_IMAGE_SIZE, radius_fraction: float = 0.4,

@@ -11,9 +11,11 @@ from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.interpreter import interpret
 from fprepro.geometry import Pose2D
 from fprepro.localization.dataset import DatasetConfig, corrupt_ranges, pairwise_iou, plan_scans
-from fprepro.localization.retrieval import (CARD, WEIGHTS, NodeIndex, SceneEncoder, add_node_embeddings,
-                                            load_encoder, retrieve, topk_hits)
-from fprepro.localization.train import sha256
+from fprepro.eval.retrieval import topk_hits
+from fprepro.localization.encoder import CARD, WEIGHTS, load_encoder
+from fprepro.localization.retrieval import NodeIndex, add_node_embeddings, retrieve
+from fprepro.paths import file_sha256 as sha256
+from fprepro.stages import SceneEncoder
 from fprepro.scan import Scan, scan_iou
 
 

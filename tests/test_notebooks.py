@@ -2,6 +2,7 @@
 
 A notebook's assertions check its section's claims, so a notebook run is a test.
 """
+import json
 import os
 import subprocess
 import sys
@@ -9,14 +10,16 @@ from pathlib import Path
 
 import pytest
 
-from fprepro.reproduce import notebooks
+from fprepro.reproduce import notebook_parameters, notebooks
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.parametrize("book", notebooks(), ids=lambda p: p.name)
 def test_notebook_runs(book, tmp_path):
     import papermill as pm
     os.environ["FPREPRO_PROFILE"] = "quick"
-    pm.execute_notebook(str(book), str(tmp_path / book.name), parameters={"profile": "quick"},
+    pm.execute_notebook(str(book), str(tmp_path / book.name), parameters=notebook_parameters(book, "quick"),
                         cwd=str(book.parent), progress_bar=False, kernel_name="python3")
 
 
@@ -33,3 +36,21 @@ def test_notebooks_are_clean_and_ids_stable():
     tool = Path(__file__).resolve().parent.parent / "tools" / "clean_notebooks.py"
     p = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
+
+
+def test_nbval_lax_runs_a_notebook():
+    """``pytest --nbval-lax notebooks/`` is how many users test such a kit; keep it working (README)."""
+    p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval-lax",
+                        str(ROOT / "notebooks" / "02_scan_simulation.ipynb")],
+                       capture_output=True, text=True, cwd=ROOT, env={**os.environ, "FPREPRO_PROFILE": "quick"})
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-2000:]
+    assert " passed" in p.stdout and "failed" not in p.stdout
+
+
+def test_parameters_declare_profile_only_where_it_matters():
+    for book in notebooks():
+        cells = json.loads(book.read_text())["cells"]
+        code = "".join("".join(c["source"]) for c in cells if c["cell_type"] == "code"
+                       and "parameters" not in c["metadata"].get("tags", []))
+        if notebook_parameters(book, "quick"):
+            assert "profile" in code, f"{book.name} declares profile but never uses it"

@@ -12,9 +12,9 @@ from fprepro.perception.occupancy import FREE, OCCUPIED, UNKNOWN, EgocentricMap,
 from fprepro.perception.pipeline import Perception
 from fprepro.perception.waypoints import waypoint_subgraph
 from fprepro.scan import Scan, scan_image
-from fprepro.sim.config import PerceptionSpec, load_environment
+from fprepro.sensors import PerceptionSpec, PointCloud
+from fprepro.sim.config import load_environment
 from fprepro.sim.lidar import Lidar
-from fprepro.sim.observation import PointCloud
 from fprepro.sim.world import ClutterPiece, build_world
 
 SPEC = PerceptionSpec(cell=0.1, size_xy=8.0, size_z=2.0)

@@ -6,7 +6,9 @@ from scipy import ndimage
 
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D
-from fprepro.sim.config import LidarSpec, OdometryNoise, load_environment
+from fprepro.geometry import compose_pose
+from fprepro.sensors import LidarSpec
+from fprepro.sim.config import OdometryNoise, floorplan_for, load_environment
 from fprepro.sim.lidar import MAX_BATCH, Lidar, cast_batch
 from fprepro.sim.robot import Robot, sample_odometry
 from fprepro.sim.world import ClutterPiece, build_world, configuration_space, place_clutter, wall_segments
@@ -105,8 +107,7 @@ def test_odometry_without_noise_is_exact_and_with_noise_is_seeded():
         robot = Robot(world, env.robot, Pose2D(1.0, 1.0, 0.3), OdometryNoise(0, 0, 0, 0))
         robot.move(0.5, 0.4, 1.0)
         inc = robot.take_odometry()
-        from fprepro.sim.observation import compose
-        est = compose(Pose2D(1.0, 1.0, 0.3), inc.delta)
+        est = compose_pose(Pose2D(1.0, 1.0, 0.3), inc.delta)
         assert np.allclose(est.as_array(), robot.pose.as_array(), atol=1e-9)
     true = Pose2D(0.5, 0.05, 0.2)
     a = [sample_odometry(true, env.odometry, np.random.default_rng(3)) for _ in range(2)]
@@ -118,7 +119,6 @@ def test_odometry_without_noise_is_exact_and_with_noise_is_seeded():
 def test_clutter_keeps_every_room_reachable_and_is_seeded():
     env = load_environment()
     scene = env.scene("gen_3")
-    from fprepro.sim.config import floorplan_for
     plan = floorplan_for(scene)
     s = scene.true_meters_per_pixel
     pieces = place_clutter(plan.free, s, env.robot.radius, scene.clutter)

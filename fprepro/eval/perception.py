@@ -14,15 +14,20 @@ the evaluator may do this: the true scale is ground truth.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fprepro.floorplan.io import Floorplan
+from fprepro.errors import FpreproError
+from fprepro.floorplan.io import Floorplan, clearance
 from fprepro.floorplan.raycast import virtual_scans
-from fprepro.geometry import Pose2D, pose_meters_to_pixels
+from fprepro.geometry import Pose2D, check_scale, pose_meters_to_pixels, pose_pixels_to_meters
+from fprepro.perception.pipeline import Perception
 from fprepro.scan import Scan, scan_iou
+from fprepro.sim.config import floorplan_for, load_environment
+from fprepro.sim.driver import pure_pursuit
 from fprepro.sim.observation import GroundTruth
+from fprepro.sim.simulation import make_simulation, sample_free_poses
 
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
@@ -49,11 +54,6 @@ def evaluate_perception(plan: Floorplan, meters_per_pixel: float, poses: int = 1
     virtual scan at the true pose, and the size of the waypoint subgraph of a
     fresh egocentric map after that one frame.
     """
-    from dataclasses import replace
-
-    from fprepro.errors import FpreproError
-    from fprepro.sim.config import load_environment
-
     env = env or load_environment()
     clutter = replace(env.default_clutter, seed=int(seed))
     if clutter_density is not None:
@@ -65,7 +65,6 @@ def evaluate_perception(plan: Floorplan, meters_per_pixel: float, poses: int = 1
 
 def evaluate_scene(name: str, poses: int = 10, seed: int = 0, env=None) -> dict:
     """:func:`evaluate_perception` on a catalogue scene: its scale, wall height and seeded clutter."""
-    from fprepro.sim.config import floorplan_for, load_environment
     env = env or load_environment()
     scene = env.scene(name)
     report = _evaluate(floorplan_for(scene), scene.true_meters_per_pixel, scene.clutter, poses, seed, env,
@@ -74,12 +73,6 @@ def evaluate_scene(name: str, poses: int = 10, seed: int = 0, env=None) -> dict:
 
 
 def _evaluate(plan, meters_per_pixel, clutter, poses, seed, env, wall_height=2.6, ceiling=True) -> dict:
-    from fprepro.errors import FpreproError
-    from fprepro.floorplan.io import clearance
-    from fprepro.geometry import check_scale, pose_pixels_to_meters
-    from fprepro.perception.pipeline import Perception
-    from fprepro.sim.simulation import make_simulation, sample_free_poses
-
     s = check_scale(meters_per_pixel)
     if poses < 1:
         raise FpreproError(f"--poses must be at least 1, got {poses}")
@@ -128,8 +121,6 @@ def drive_route(sim, perception, path: np.ndarray, max_frames: int, every: int =
     """Drive ``sim``'s robot along ``path`` (world metres) with pure pursuit, one LiDAR period per frame;
     ``perception`` steps on each observation; the outer boundary and raw slice are scored every ``every`` frames
     (and, with ``keep_clouds``, those frames' point clouds are kept for figures)."""
-    from fprepro.floorplan.io import clearance
-    from fprepro.sim.driver import pure_pursuit
     cl = clearance(sim.world.plan.free)
     run = RouteRun([], [], [], [], [], [])
     for k in range(max_frames):

@@ -11,9 +11,9 @@ import networkx as nx
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.floorplan.figures import save_ftg_figure
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
-from fprepro.floorplan.hm3d import HM3D_SCENES, load_hm3d
-from fprepro.floorplan.io import load_floorplan
+from fprepro.floorplan.sources import SOURCE_HELP, open_floorplan
 
 
 def add_commands(sub) -> None:
@@ -22,8 +22,7 @@ def add_commands(sub) -> None:
                                    "virtual scan at each node. Writes DIR/graph.json (networkx node-link JSON, "
                                    "nodes with x, y in pixels, x = column, y = row; edges with length in pixels), "
                                    "DIR/graph.png (GVD and FTG over the plan) and DIR/scans.npz.")
-    p.add_argument("image", help="floorplan image (any OpenCV-readable file; free space bright), "
-                                 "or the name of a shipped HM3D-derived map (hm3d_1 ... hm3d_9; hatching filled)")
+    p.add_argument("image", help=SOURCE_HELP)
     p.add_argument("--out", required=True, metavar="DIR", help="folder to write graph.json, graph.png, scans.npz")
     p.add_argument("--threshold", type=float, default=None, metavar="T",
                    help="grey level 0-255 above which a pixel is free (default: Otsu's threshold)")
@@ -33,19 +32,10 @@ def add_commands(sub) -> None:
     p.set_defaults(func=run_interpret)
 
 
-def _load(image: str, threshold):
-    if image in HM3D_SCENES and not Path(image).exists():
-        if threshold is not None:
-            raise FpreproError("--threshold does not apply to a shipped HM3D-derived map (already binary)")
-        return load_hm3d(image)
-    return load_floorplan(image, threshold)
-
-
 OUTPUTS = ("graph.json", "scans.npz", "graph.png")
 
 
 def _write_outputs(result, folder: Path) -> None:
-    from fprepro.floorplan.figures import save_ftg_figure
     data = nx.node_link_data(result.graph, edges="edges")
     (folder / "graph.json").write_text(json.dumps(data))
     np.savez_compressed(folder / "scans.npz", ranges=result.ranges.astype(np.float32),
@@ -57,7 +47,7 @@ def _write_outputs(result, folder: Path) -> None:
 def run_interpret(args) -> int:
     if args.beams < 8:
         raise FpreproError(f"--beams must be at least 8, got {args.beams}")
-    plan = _load(args.image, args.threshold)
+    plan = open_floorplan(args.image, args.threshold)
     result = interpret(plan, InterpreterConfig(prune_radius=args.prune_radius, beams=args.beams))
     if result.graph.number_of_nodes() == 0:
         raise FpreproError(f"{args.image}: the plan gave no FTG nodes; check the image or --threshold")

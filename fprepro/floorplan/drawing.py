@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.io import Floorplan, from_array
 
 ROOM_NAMES = ("LIVING", "KITCHEN", "BED", "BATH", "OFFICE", "STORE", "HALL", "DINING", "STUDY", "WC", "LAUNDRY")
@@ -133,7 +134,6 @@ def architectural_image(plan: Floorplan, seed: int = 0, windows: int = 4) -> np.
 
 def architectural_plans(seeds, **overrides) -> list[Floorplan]:
     """Generated plans for ``seeds`` drawn as sheets and read back through the loader (Otsu threshold)."""
-    from fprepro.floorplan.generator import generated_plans
     out = []
     for plan in generated_plans(seeds, **overrides):
         s = int(plan.meta["spec"]["seed"])

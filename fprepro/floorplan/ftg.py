@@ -40,14 +40,20 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.gvd import DistanceMap, one_pixel_gvd, prune_spurs
+from fprepro.floorplan.gvd import DistanceMap, brushfire_gvd, prune_spurs
+from fprepro.stages import GVDMethod, check_ftg
 
 EIGHT = np.ones((3, 3), bool)
 
 
 @dataclass
 class FTG:
-    """The Floorplan Topology Graph and what it was read from."""
+    """The Floorplan Topology Graph and what it was read from.
+
+    ``graph`` obeys the FTG contract (:func:`fprepro.stages.check_ftg`): nodes ``x``, ``y``,
+    ``clearance`` (pixels); edges ``length`` (pixels) and ``polyline`` (``[[x, y], ...]`` pixels).
+    Later stages add Table I attributes to the nodes (``f_learn``, SIFT keypoints and descriptors).
+    """
 
     graph: nx.Graph
     gvd: np.ndarray            # (H, W) bool one-pixel GVD (largest piece per free region)
@@ -241,20 +247,28 @@ def prune_by_radius(g: nx.Graph, radius: float) -> nx.Graph:
 
 
 def extract_ftg(free: np.ndarray, prune_radius: float | None = None,
-                distance_map: DistanceMap | None = None, dead_ends: bool = True) -> FTG:
-    """The FTG of a free-space mask (pixels); see the module docstring."""
+                distance_map: DistanceMap | None = None, dead_ends: bool = True,
+                gvd: GVDMethod = brushfire_gvd) -> FTG:
+    """The FTG of a free-space mask (pixels); see the module docstring.
+
+    ``gvd`` is the GVD method (:class:`fprepro.stages.GVDMethod`): the kit's brushfire GVD by
+    default; any function ``DistanceMap -> one-pixel 4-connected bool mask`` can replace it.
+    """
     free = np.asarray(free, bool)
     radius = default_prune_radius(free.shape) if prune_radius is None else float(prune_radius)
     if not np.isfinite(radius) or radius < 0:
         raise FpreproError(f"prune radius must be a non-negative number of pixels, got {prune_radius}")
     dm = DistanceMap.from_free(free) if distance_map is None else distance_map
     distance = dm.distance
-    gvd = one_pixel_gvd(dm.voronoi, free, distance)
-    gvd = prune_spurs(gvd, dm, radius)
-    gvd = main_gvd_pieces(gvd, free)
-    vlab, nv = _vertices(gvd, distance, max(3.0, 0.25 * radius) if dead_ends else None)
+    pixels = np.asarray(gvd(dm), bool)
+    if pixels.shape != free.shape:
+        raise FpreproError(f"the GVD method returned a {pixels.shape} mask for a {free.shape} plan; "
+                           "it must return one bool per floorplan pixel")
+    pixels = prune_spurs(pixels & free, dm, radius)
+    pixels = main_gvd_pieces(pixels, free)
+    vlab, nv = _vertices(pixels, distance, max(3.0, 0.25 * radius) if dead_ends else None)
     sites = _vertex_sites(vlab, nv, distance)
-    graph = _build_graph(sites, distance, _branch_edges(gvd, vlab, nv))
+    graph = _build_graph(sites, distance, _branch_edges(pixels, vlab, nv))
     if radius > 0:
         graph = prune_by_radius(graph, radius)
-    return FTG(graph, gvd, distance, radius)
+    return FTG(check_ftg(graph), pixels, distance, radius)

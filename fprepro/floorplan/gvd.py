@@ -204,15 +204,15 @@ def voronoi_cells(occ, dist, near_r, near_c, origin=(0, 0)) -> np.ndarray:
     return voro
 
 
-def one_pixel_gvd(voronoi: np.ndarray, free: np.ndarray, distance: np.ndarray) -> np.ndarray:
-    """Thin Voronoi cells to a one-pixel-thick GVD that is 4-connected.
+def four_connected(skeleton: np.ndarray, free: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """A one-pixel skeleton (8-connected lines, e.g. from skimage's thinning) made 4-connected.
 
-    Thinning (skimage) leaves 8-connected lines; each diagonal-only step gets the
-    bridging cell (of the two) with the larger clearance, so the 4-neighbourhood
-    criterion of the paper sees the lines as connected.  Vectorised over the
-    skeleton's pixels.
+    Each diagonal-only step gets the bridging cell (of the two) with the larger
+    clearance, so the 4-neighbourhood criterion of the paper sees the lines as
+    connected; then one pixel of each 2x2 block is opened.  Vectorised over the
+    skeleton's pixels.  Any :class:`fprepro.stages.GVDMethod` can finish with it.
     """
-    skel = np.pad(skeletonize(voronoi & free), 1)
+    skel = np.pad(np.asarray(skeleton, bool) & free, 1)
     clear = np.pad(np.where(free, distance, 0.0), 1)
     rr, cc = np.nonzero(skel)
     for dc in (1, -1):
@@ -223,6 +223,16 @@ def one_pixel_gvd(voronoi: np.ndarray, free: np.ndarray, distance: np.ndarray) -
         skel[r[first] + 1, c[first]] = True
         skel[r[~first], c[~first] + dc] = True
     return _open_blocks(skel[1:-1, 1:-1] & free)
+
+
+def one_pixel_gvd(voronoi: np.ndarray, free: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """Thin Voronoi cells (skimage's thinning) to a one-pixel-thick GVD that is 4-connected."""
+    return four_connected(skeletonize(voronoi & free), free, distance)
+
+
+def brushfire_gvd(distance_map: DistanceMap) -> np.ndarray:
+    """The kit's :class:`fprepro.stages.GVDMethod`: Lau et al.'s Voronoi cells, thinned to one pixel."""
+    return one_pixel_gvd(distance_map.voronoi, distance_map.free, distance_map.distance)
 
 
 def _open_blocks(g: np.ndarray, rounds: int = 4) -> np.ndarray:
@@ -243,12 +253,6 @@ def _open_blocks(g: np.ndarray, rounds: int = 4) -> np.ndarray:
             g[r[cand], c[cand]] = False
             done |= cand
     return g[1:-1, 1:-1]
-
-
-def gvd_of(free: np.ndarray) -> tuple[np.ndarray, DistanceMap]:
-    """One-pixel GVD of a free-space mask, and its distance map."""
-    dm = DistanceMap.from_free(free)
-    return one_pixel_gvd(dm.voronoi, dm.free, dm.distance), dm
 
 
 def wide_angle(gvd: np.ndarray, dm: DistanceMap, kappa: float = SPUR_KAPPA) -> np.ndarray:

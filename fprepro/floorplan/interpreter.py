@@ -10,10 +10,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from fprepro.floorplan.ftg import FTG, extract_ftg
-from fprepro.floorplan.gvd import DistanceMap
+from fprepro.floorplan.gvd import DistanceMap, brushfire_gvd
 from fprepro.floorplan.io import Floorplan
 from fprepro.floorplan.raycast import default_max_range, virtual_ranges
 from fprepro.scan import DEFAULT_BEAMS, Scan
+from fprepro.stages import GVDMethod
 
 
 @dataclass(frozen=True)
@@ -23,6 +24,7 @@ class InterpreterConfig:
     prune_radius: float | None = None   # None: 3 % of the larger image side
     beams: int = DEFAULT_BEAMS
     max_range: float | None = None      # None: the image diagonal
+    gvd: GVDMethod = brushfire_gvd      # the GVD method (fprepro.stages.GVDMethod); the kit's by default
 
 
 @dataclass
@@ -43,7 +45,7 @@ class Interpretation:
 def interpret(plan: Floorplan, config: InterpreterConfig = InterpreterConfig()) -> Interpretation:
     """GVD, FTG and virtual scans of ``plan``."""
     dm = DistanceMap.from_free(plan.free)
-    ftg = extract_ftg(plan.free, config.prune_radius, dm)
+    ftg = extract_ftg(plan.free, config.prune_radius, dm, gvd=config.gvd)
     max_range = default_max_range(plan.shape) if config.max_range is None else float(config.max_range)
     xy = ftg.node_xy()
     ranges = (virtual_ranges(plan.free, xy, config.beams, max_range, dm.distance)

@@ -22,16 +22,18 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> dict:
+    # heavy (torch, pybullet): loaded only when this benchmark runs, not whenever the CLI builds its parser
     import torch
+
+    from fprepro.eval.retrieval import corrupted_queries
     from fprepro.floorplan.hm3d import load_hm3d
     from fprepro.floorplan.interpreter import interpret
     from fprepro.geometry import Pose2D
-    from fprepro.localization.contrastive import info_nce
     from fprepro.localization.dataset import build_dataset
-    from fprepro.localization.retrieval import (REGION_SAMPLES, NodeIndex, add_node_embeddings,
-                                                corrupted_queries, load_encoder)
-    from fprepro.localization.train import PairSampler, profile_config
+    from fprepro.localization.encoder import load_encoder
     from fprepro.localization.model import ScanEncoder
+    from fprepro.localization.retrieval import REGION_SAMPLES, NodeIndex, add_node_embeddings
+    from fprepro.localization.train import PairSampler, contrastive_step, profile_config
     from fprepro.scan import scan_iou
     torch.set_num_threads(2)
     enc = load_encoder()
@@ -62,16 +64,10 @@ def run(args) -> dict:
     model = ScanEncoder(cfg.encoder)
     opt = torch.optim.Adam(model.parameters(), 1e-3)
     sampler = PairSampler(small.train, cfg, rng)
-    x, neg, _ = sampler.batch()
-    info_nce(model(torch.from_numpy(x)), torch.from_numpy(neg)).backward()   # warm-up
+    contrastive_step(model, opt, sampler, cfg.tau)                               # warm-up
     t, seen = time.perf_counter(), 0
     for _ in range(args.train_steps):
-        x, neg, _ = sampler.batch()
-        loss = info_nce(model(torch.from_numpy(x)), torch.from_numpy(neg), cfg.tau)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        seen += len(x)
+        seen += contrastive_step(model, opt, sampler, cfg.tau)[1]
     ips = seen / (time.perf_counter() - t)
     med = float(np.median(times[5:]) * 1000)
     peer_ms = float(np.median(peer) * 1000)

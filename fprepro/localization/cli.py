@@ -19,6 +19,11 @@ import time
 from pathlib import Path
 
 from fprepro.errors import FpreproError
+from fprepro.floorplan.sources import SOURCE_HELP, open_floorplan
+from fprepro.paths import DATA, results_dir
+
+# The stage modules (torch, pybullet) load inside the commands, so that ``python -m fprepro --help`` and
+# the other commands do not pay for them.
 
 
 def add_commands(sub) -> None:
@@ -38,7 +43,7 @@ def add_commands(sub) -> None:
                                    "make corrupted query scans (random rotation, scale 0.5-2, occlusions) at N "
                                    "random free poses and report top-1, top-5 and top-10 accuracy (hit: the node "
                                    "closest to the true position is among the top K by cosine similarity).")
-    e.add_argument("--floorplan", required=True, metavar="IMAGE", help="floorplan image (free space bright)")
+    e.add_argument("--floorplan", required=True, metavar="IMAGE", help=SOURCE_HELP)
     e.add_argument("--queries", type=int, default=100, metavar="N", help="number of query poses (default 100)")
     e.add_argument("--seed", type=int, default=0, metavar="S", help="seed of poses and corruptions (default 0)")
     e.add_argument("--region-samples", type=int, default=None, metavar="M",
@@ -50,13 +55,13 @@ def add_commands(sub) -> None:
 
 
 def run_train(args) -> int:
-    from fprepro.localization.train import profile_config, save_encoder, train, update_card_evaluation
-    from fprepro.paths import DATA, results_dir
+    from fprepro.eval.retrieval import update_card_evaluation, validation_metrics   # heavy: torch, pybullet
+    from fprepro.localization.train import profile_config, save_encoder, train
     config = profile_config(args.profile)
     out = Path(args.out) if args.out else (DATA if args.profile == "full" else results_dir("encoders"))
     tty = sys.stderr.isatty()
     t0 = time.time()
-    result = train(config, progress=tty, log=lambda s: print(s, flush=True))
+    result = train(config, progress=tty, log=lambda s: print(s, flush=True), validate=validation_metrics)
     seconds = time.time() - t0
     extra = {"profile": args.profile, "train_seconds": seconds}
     weights, card = out / "encoder.pt", out / "encoder_card.json"
@@ -69,15 +74,16 @@ def run_train(args) -> int:
 
 
 def run_eval_retrieval(args) -> int:
+    from fprepro.eval.retrieval import evaluate_retrieval                    # heavy: torch, pybullet
     from fprepro.floorplan.interpreter import interpret
-    from fprepro.floorplan.io import load_floorplan
-    from fprepro.localization.retrieval import REGION_SAMPLES, WEIGHTS, evaluate_retrieval, load_encoder
+    from fprepro.localization.encoder import WEIGHTS, load_encoder
+    from fprepro.localization.retrieval import REGION_SAMPLES
     if args.queries < 1:
         raise FpreproError(f"--queries must be at least 1, got {args.queries}")
     region = REGION_SAMPLES if args.region_samples is None else args.region_samples
     if region < 0:
         raise FpreproError(f"--region-samples must be 0 or more, got {region}")
-    plan = load_floorplan(args.floorplan)
+    plan = open_floorplan(args.floorplan)
     encoder = load_encoder(args.weights or WEIGHTS)
     it = interpret(plan)
     if it.graph.number_of_nodes() == 0:

@@ -30,25 +30,35 @@ Here:
   random rotation, a random crop (beams beyond a random maximum range return
   nothing), and small range noise.
 
-Datasets are cached under :func:`fprepro.paths.cache_dir` by the hash of their config.
+Datasets are cached under :func:`fprepro.paths.cache_dir` by :func:`dataset_key`: the hash of their
+config and of the source of the modules that generate them.
 """
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import asdict, dataclass, field
 
 import cv2
 import numpy as np
 from scipy import sparse
 
+from tqdm.auto import tqdm
+
+from fprepro import scan as scan_module
 from fprepro.errors import FpreproError
+from fprepro.floorplan import generator, hm3d, io, raycast
+from fprepro.floorplan.generator import generated_plans
+from fprepro.floorplan.hm3d import load_hm3d
 from fprepro.floorplan.io import Floorplan, clearance
-from fprepro.floorplan.raycast import virtual_ranges
-from fprepro.paths import cache_dir, config_hash
-from fprepro.scan import DEFAULT_BEAMS, Scan, beam_angles, scan_images
+from fprepro.floorplan.raycast import default_max_range, virtual_ranges
+from fprepro.paths import cache_dir, code_version, config_hash
+from fprepro.scan import DEFAULT_BEAMS, Scan, beam_angles, normalisation_ranges, roll_beams, scan_images
 
 EVALUATION_SCENES = ("hm3d_1", "hm3d_5", "hm3d_9")
 TRAIN_HM3D = ("hm3d_2", "hm3d_3", "hm3d_4", "hm3d_6", "hm3d_7", "hm3d_8")
+# the code that produces a dataset: a change to any of it changes the cache key
+DATASET_SOURCES = (generator, hm3d, io, raycast, scan_module)
 
 
 @dataclass(frozen=True)
@@ -128,14 +138,6 @@ class ScanDataset:
         return sum(p.n for p in self.train)
 
 
-def normalisation_ranges(ranges: np.ndarray, max_range: float, quantile: float = 0.9) -> np.ndarray:
-    """Per-scan 0.9-quantile of the hit ranges (as :func:`fprepro.scan.normalisation_range`), vectorised."""
-    r = np.where(ranges < max_range, ranges, np.nan)
-    q = np.nanquantile(r, quantile, axis=1) if np.isfinite(r).any() else np.ones(len(r))
-    q = np.where(np.isfinite(q) & (q > 0), q, 1.0)
-    return q
-
-
 def sample_free_points(free: np.ndarray, n: int, rng: np.random.Generator, min_clearance_px: float = 2.0,
                        clear: np.ndarray | None = None) -> np.ndarray:
     """``n`` random free poses ``(x, y)`` px, uniform over cells of clearance >= ``min_clearance_px``."""
@@ -185,17 +187,15 @@ def scans_at(plan: Floorplan, xy: np.ndarray, config: DatasetConfig, clear: np.n
     """Virtual scans (heading 0) at the given free positions ``xy`` px of ``plan``, with their pairwise IoU."""
     xy = np.asarray(xy, float).reshape(-1, 2)
     clear = clearance(plan.free) if clear is None else clear
-    max_range = float(np.hypot(*plan.free.shape))
+    max_range = default_max_range(plan.free.shape)
     ranges = virtual_ranges(plan.free, xy, config.beams, max_range, clear)
     iou = pairwise_iou(ranges, xy, plan.free.shape, config.iou_cells)
     return PlanScans(plan.name, ranges.astype(np.float32), xy, iou,
-                     normalisation_ranges(ranges, max_range).astype(np.float32), max_range)
+                     normalisation_ranges(ranges, ranges < max_range).astype(np.float32), max_range)
 
 
 def dataset_plans(config: DatasetConfig) -> tuple[list[Floorplan], list[Floorplan]]:
     """The training and validation floorplans of ``config``."""
-    from fprepro.floorplan.generator import generated_plans
-    from fprepro.floorplan.hm3d import load_hm3d
     bad = sorted(set(config.train_hm3d) & set(EVALUATION_SCENES))
     if bad:
         raise FpreproError(f"evaluation scenes {bad} must never enter training")
@@ -205,10 +205,16 @@ def dataset_plans(config: DatasetConfig) -> tuple[list[Floorplan], list[Floorpla
     return train, generated_plans(config.val_seeds)
 
 
+def dataset_key(config: DatasetConfig) -> str:
+    """Cache key of a dataset: its config and the version of the code that generates it
+    (plans, loading, raycasting, scans, this module), so edited code never reuses stale scans."""
+    return config_hash({"kind": "retrieval-scans-v1", **config.to_dict(),
+                        "code": code_version(*DATASET_SOURCES, sys.modules[__name__])})
+
+
 def build_dataset(config: DatasetConfig = DatasetConfig(), cache: bool = True, progress: bool = True) -> ScanDataset:
-    """Scans and pair IoUs for every plan of ``config``, cached by the config's hash."""
-    from tqdm.auto import tqdm
-    key = config_hash({"kind": "retrieval-scans-v1", **config.to_dict()})
+    """Scans and pair IoUs for every plan of ``config``, cached by :func:`dataset_key`."""
+    key = dataset_key(config)
     path = cache_dir("retrieval") / f"scans-{key}.npz"
     if cache and path.exists():
         return _load(path, config, key)
@@ -285,7 +291,7 @@ def corrupt_ranges(ranges: np.ndarray, max_range: np.ndarray, rng: np.random.Gen
     ranges = np.asarray(ranges, np.float64)
     b, n = ranges.shape
     max_range = np.broadcast_to(np.asarray(max_range, float), (b,)).copy()
-    q = normalisation_ranges(ranges, float(max_range.min()))
+    q = normalisation_ranges(ranges, ranges < float(max_range.min()))
     r = occlude(ranges, q, rng, cfg) if cfg.max_blobs > 0 else ranges.copy()
     r = r * (1.0 + cfg.noise * rng.standard_normal(r.shape))
     crop = rng.random(b) < cfg.crop_probability
@@ -296,17 +302,8 @@ def corrupt_ranges(ranges: np.ndarray, max_range: np.ndarray, rng: np.random.Gen
     r, cmax = r * s[:, None], cmax * s
     if cfg.rotate:
         shift = rng.integers(0, n, b)
-        idx = (np.arange(n)[None, :] - shift[:, None]) % n
-        r = np.take_along_axis(r, idx, 1)
-        hit = np.take_along_axis(hit, idx, 1)
+        r, hit = roll_beams(r, shift), roll_beams(hit, shift)
     return r, hit, cmax
-
-
-def rotate_ranges(ranges: np.ndarray, shift: np.ndarray) -> np.ndarray:
-    """Roll each scan ``(b, beams)`` by ``shift[i]`` beams (a rotation of the scan frame)."""
-    n = ranges.shape[1]
-    idx = (np.arange(n)[None, :] - np.asarray(shift)[:, None]) % n
-    return np.take_along_axis(ranges, idx, 1)
 
 
 def render(ranges: np.ndarray, max_range, hit: np.ndarray | None = None, size: int = 64) -> np.ndarray:

@@ -53,6 +53,7 @@ class EncoderConfig:
 
     @property
     def final_side(self) -> int:
+        """Side of the last feature map (the input halved once per stage)."""
         return self.size // 2 ** len(self.widths)
 
 
@@ -89,7 +90,7 @@ class ScanEncoder(nn.Module):
             stages.append(nn.Sequential(*blocks))
             c = w
         self.stages = nn.Sequential(*stages)
-        side = config.size // 2 ** len(config.widths)
+        side = config.final_side
         self.head = nn.Linear(c * side * side, config.embedding)
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
@@ -106,7 +107,7 @@ class ScanDecoder(nn.Module):
     def __init__(self, config: EncoderConfig = EncoderConfig()):
         super().__init__()
         self.config = config
-        self.side = config.size // 2 ** len(config.widths)
+        self.side = config.final_side
         widths = list(config.widths[::-1])
         self.c0 = widths[0]
         self.fc = nn.Linear(config.embedding, self.c0 * self.side * self.side)

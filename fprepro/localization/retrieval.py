@@ -1,104 +1,40 @@
-"""Top-K floorplan-node retrieval by learned geometric features (paper III-C.1, IV-B.1, Fig. 10).
+"""Top-K floorplan-node retrieval by learned geometric features (paper III-C.1, Fig. 10).
 
 Every FTG node gets the attribute ``f_learn`` (Table I): the embedding of its
-virtual scan.  A query scan (the robot's outer boundary, or a corrupted virtual
-scan) is embedded the same way and the ``K`` nodes of highest cosine
-similarity ``s = f_query . f_learn`` are returned with their scores.  Top-K
-accuracy (Fig. 10(b)): a query is a hit when the node closest to the true
-position is among the top ``K``.
+virtual scan.  A query scan (the robot's outer boundary) is embedded the same
+way and the ``K`` nodes of highest cosine similarity ``s = f_query . f_learn``
+are returned with their scores.
 
 Extension beyond the paper (the kit's default, ``region_samples`` > 0): a node
 stands for its *region* -- the free cells closer to it than to any other node,
-exactly the places whose queries count as hits for it -- so each node also
-keeps ``f_region``, the embeddings of up to ``region_samples`` virtual scans
-at farthest-point samples of its region (:func:`node_regions`; floorplan
+exactly the places whose queries count as hits for it in Fig. 10(b) -- so each
+node also keeps ``f_region``, the embeddings of up to ``region_samples`` virtual
+scans at farthest-point samples of its region (:func:`node_regions`; floorplan
 pixels only, no scale), and a node's score is the maximum cosine similarity
 over ``f_learn`` and ``f_region``.  ``region_samples=0`` is the paper's one
 scan per node.
 
-Any encoder can be plugged in: it must satisfy :class:`SceneEncoder` -- a
-``dim`` attribute and ``embed_scans(scans) -> (n, dim)`` unit-norm float32
-rows, whatever the scans' unit, scale and orientation.  :class:`TorchScanEncoder`
-wraps the shipped network; :func:`load_encoder` loads it from ``data/`` and
-checks its SHA-256.
+Any encoder can be plugged in: it must satisfy :class:`fprepro.stages.SceneEncoder`
+(``dim`` and ``embed_scans``).  The shipped one is
+:func:`fprepro.localization.encoder.load_encoder`.  Everything here is robot
+side: no true pose, no true scale; top-K accuracy against the truth is the
+evaluator's (:mod:`fprepro.eval.retrieval`).
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Protocol, Sequence, runtime_checkable
 
+import networkx as nx
 import numpy as np
-import torch
+from scipy.spatial import cKDTree
 
 from fprepro.errors import FpreproError
-from fprepro.paths import DATA
-from fprepro.scan import Scan, scan_images
+from fprepro.floorplan.io import clearance
+from fprepro.floorplan.raycast import virtual_scans
+from fprepro.scan import Scan
+from fprepro.stages import SceneEncoder, check_ftg
 
-WEIGHTS = DATA / "encoder.pt"
-CARD = DATA / "encoder_card.json"
 REGION_SAMPLES = 32          # reference scans per node region (0: the paper's f_learn only)
-
-
-@runtime_checkable
-class SceneEncoder(Protocol):
-    """What retrieval needs from an encoder."""
-
-    dim: int
-
-    def embed_scans(self, scans: Sequence[Scan]) -> np.ndarray:
-        """Unit-norm embeddings ``(len(scans), dim)`` float32."""
-
-
-class TorchScanEncoder:
-    """A :class:`fprepro.localization.model.ScanEncoder` as a :class:`SceneEncoder`."""
-
-    def __init__(self, model: torch.nn.Module, batch: int = 256):
-        self.model = model
-        self.size = int(model.config.size)
-        self.dim = int(model.config.embedding)
-        self.batch = batch
-
-    def embed_images(self, images: np.ndarray) -> np.ndarray:
-        was = self.model.training
-        self.model.eval()
-        out = []
-        with torch.no_grad():
-            for i in range(0, len(images), self.batch):
-                x = torch.from_numpy(np.ascontiguousarray(images[i:i + self.batch], np.float32))[:, None]
-                out.append(self.model(x).numpy())
-        self.model.train(was)
-        return np.concatenate(out) if out else np.zeros((0, self.dim), np.float32)
-
-    def embed_scans(self, scans: Sequence[Scan]) -> np.ndarray:
-        return self.embed_images(scan_images(list(scans), self.size))
-
-
-def load_encoder(weights: Path | str = WEIGHTS, card: Path | str | None = None) -> TorchScanEncoder:
-    """The shipped encoder: ``torch.load(weights_only=True)`` after checking the card's SHA-256."""
-    from fprepro.localization.model import EncoderConfig, ScanEncoder
-    from fprepro.localization.train import sha256
-    weights = Path(weights)
-    card = Path(card) if card is not None else weights.with_name(weights.stem + "_card.json")
-    if not weights.exists():
-        raise FpreproError(f"encoder weights {weights} are missing; train them with "
-                           "'python -m fprepro train --profile full' (the kit never retrains silently)")
-    if not card.exists():
-        raise FpreproError(f"encoder card {card} is missing; it holds the config and SHA-256 of {weights.name}")
-    info = json.loads(card.read_text())
-    digest = sha256(weights)
-    if digest != info.get("sha256"):
-        raise FpreproError(f"encoder weights {weights} are corrupt: SHA-256 {digest[:12]}... does not match "
-                           f"the card's {str(info.get('sha256'))[:12]}...; restore the file from git")
-    try:
-        state = torch.load(weights, map_location="cpu", weights_only=True)
-        model = ScanEncoder(EncoderConfig.from_dict(info["encoder"]))
-        model.load_state_dict(state)
-    except Exception as err:  # a file that matches its hash but does not load is still a clear error
-        raise FpreproError(f"encoder weights {weights} do not load: {err}") from err
-    model.eval()
-    return TorchScanEncoder(model)
 
 
 # --------------------------------------------------------------------------- FTG node embeddings
@@ -112,39 +48,24 @@ def node_positions(graph) -> tuple[list, np.ndarray]:
 
 def node_scans(free: np.ndarray, xy: np.ndarray, beams: int = 360) -> list[Scan]:
     """Virtual scans (heading 0) at node positions."""
-    from fprepro.floorplan.raycast import virtual_scans
     return virtual_scans(free, xy, beams)
 
 
-def node_regions(free: np.ndarray, node_xy: np.ndarray, samples: int, min_clearance_px: float = 2.0,
-                 min_spacing_px: float = 1.0, stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """Reference points of every node's region: ``(points (R, 2) px, owner node index (R,))``.
+def farthest_points(pts: np.ndarray, group: np.ndarray, seeds: np.ndarray, samples: int,
+                    min_spacing: float = 0.0) -> np.ndarray:
+    """Farthest-point sampling in every group at once: indices into ``pts`` of up to ``samples`` per group.
 
-    A node's region is the free cells with clearance >= ``min_clearance_px`` closer (Euclidean) to it
-    than to any other node.  Its references are up to ``samples`` farthest-point samples of the region,
-    seeded by the node itself (which is not repeated), found for all nodes at once; sampling of a region
-    stops when its farthest cell is within ``min_spacing_px`` of a chosen one.  Candidates are the cells
-    on a grid of ``stride`` px (references need not be denser).  Deterministic.
+    ``pts`` ``(P, 2)`` sorted by ``group`` (``0..G-1``, every group non-empty), ``seeds`` ``(G, 2)`` the
+    point each group's sampling starts from (not itself returned).  Each round adds, in every group, its
+    point farthest from the chosen ones (first on ties); a group stops when that distance is not above
+    ``min_spacing``.  Result sorted by group, in the order chosen.  Deterministic, vectorised over groups.
     """
-    from scipy.spatial import cKDTree
-    from fprepro.floorplan.io import clearance
-    node_xy = np.asarray(node_xy, float).reshape(-1, 2)
-    grid = np.zeros(free.shape, bool)
-    grid[::stride, ::stride] = True
-    rows, cols = np.nonzero(grid & free & (clearance(free) >= min_clearance_px))
-    if samples <= 0 or rows.size == 0 or len(node_xy) == 0:
-        return np.zeros((0, 2)), np.zeros(0, int)
-    pts = np.stack([cols + 0.5, rows + 0.5], axis=1)
-    owner = cKDTree(node_xy).query(pts)[1]
-    order = np.argsort(owner, kind="stable")
-    pts, owner = pts[order], owner[order]
-    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-    group = np.cumsum(np.r_[False, owner[1:] != owner[:-1]])          # region index of every cell
-    d = np.linalg.norm(pts - node_xy[owner], axis=1)                   # distance to the nearest reference
+    starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+    d = np.linalg.norm(pts - seeds[group], axis=1)                 # distance to the nearest chosen point
     chosen = []
     for _ in range(samples):
         far = np.maximum.reduceat(d, starts)
-        cand = np.flatnonzero((d == far[group]) & (d > min_spacing_px))
+        cand = np.flatnonzero((d == far[group]) & (d > min_spacing))
         if cand.size == 0:
             break
         first = cand[np.unique(group[cand], return_index=True)[1]]
@@ -155,9 +76,36 @@ def node_regions(free: np.ndarray, node_xy: np.ndarray, samples: int, min_cleara
         upd = np.flatnonzero(np.isfinite(near[:, 0]))
         d[upd] = np.minimum(d[upd], np.hypot(*(pts[upd] - near[upd]).T))
     if not chosen:
-        return np.zeros((0, 2)), np.zeros(0, int)
+        return np.zeros(0, int)
     idx = np.concatenate(chosen)
-    idx = idx[np.argsort(owner[idx], kind="stable")]
+    return idx[np.argsort(group[idx], kind="stable")]
+
+
+def node_regions(free: np.ndarray, node_xy: np.ndarray, samples: int, min_clearance_px: float = 2.0,
+                 min_spacing_px: float = 1.0, stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Reference points of every node's region: ``(points (R, 2) px, owner node index (R,))``.
+
+    A node's region is the free cells with clearance >= ``min_clearance_px`` closer (Euclidean) to it
+    than to any other node.  Its references are up to ``samples`` farthest-point samples of the region
+    (:func:`farthest_points`), seeded by the node itself (which is not repeated); sampling of a region
+    stops when its farthest cell is within ``min_spacing_px`` of a chosen one.  Candidates are the cells
+    on a grid of ``stride`` px (references need not be denser).  Deterministic.
+    """
+    node_xy = np.asarray(node_xy, float).reshape(-1, 2)
+    grid = np.zeros(free.shape, bool)
+    grid[::stride, ::stride] = True
+    rows, cols = np.nonzero(grid & free & (clearance(free) >= min_clearance_px))
+    if samples <= 0 or rows.size == 0 or len(node_xy) == 0:
+        return np.zeros((0, 2)), np.zeros(0, int)
+    pts = np.stack([cols + 0.5, rows + 0.5], axis=1)
+    owner = cKDTree(node_xy).query(pts)[1]
+    order = np.argsort(owner, kind="stable")
+    pts, owner = pts[order], owner[order]
+    group = np.cumsum(np.r_[False, owner[1:] != owner[:-1]])          # region index of every cell
+    first_of_group = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    idx = farthest_points(pts, group, node_xy[owner[first_of_group]], samples, min_spacing_px)
+    if idx.size == 0:
+        return np.zeros((0, 2)), np.zeros(0, int)
     return pts[idx], owner[idx]
 
 
@@ -170,8 +118,7 @@ def add_node_embeddings(ftg, free: np.ndarray, encoder: SceneEncoder, beams: int
     ``region_samples > 0``: every node also gets ``f_region`` ``(m, dim)`` and ``region_xy`` ``(m, 2)`` px,
     the embeddings of virtual scans at :func:`node_regions` (``m <= region_samples``, possibly 0).
     """
-    import networkx as nx
-    graph = ftg if isinstance(ftg, nx.Graph) else ftg.graph
+    graph = check_ftg(ftg if isinstance(ftg, nx.Graph) else ftg.graph)
     nodes, xy = node_positions(graph)
     if not nodes:
         raise FpreproError("the FTG has no nodes to embed")
@@ -245,137 +192,3 @@ def retrieve(graph, query: Scan, encoder: SceneEncoder, k: int = 10) -> list[tup
     index = NodeIndex.from_graph(graph)
     idx, score = index.rank(encoder.embed_scans([query]), k)
     return [(index.nodes[i], float(s)) for i, s in zip(idx[0], score[0])]
-
-
-def topk_hits(index: NodeIndex, query_emb: np.ndarray, true_xy: np.ndarray, kmax: int = 20) -> np.ndarray:
-    """``(n_queries, kmax)`` bool: the node closest to the true position is within the top ``K`` (K=1..kmax)."""
-    d = np.linalg.norm(true_xy[:, None, :] - index.xy[None, :, :], axis=2)
-    closest = np.argmin(d, axis=1)
-    s = index.scores(query_emb)
-    rank = (s > s[np.arange(len(s)), closest][:, None]).sum(1)        # 0 = best
-    return rank[:, None] < np.arange(1, kmax + 1)[None, :]
-
-
-# --------------------------------------------------------------------------- queries
-
-def corrupted_queries(free: np.ndarray, n: int, seed: int, corruption=None, min_clearance_px: float = 2.0,
-                      beams: int = 360) -> tuple[np.ndarray, list[Scan]]:
-    """``n`` random free true positions and corrupted query scans there (rotation, scale 0.5-2, occlusion, crop)."""
-    from fprepro.floorplan.io import clearance
-    from fprepro.floorplan.raycast import virtual_ranges
-    from fprepro.localization.dataset import CorruptionConfig, corrupt_ranges, sample_free_points
-    rng = np.random.default_rng(seed)
-    clear = clearance(free)
-    xy = sample_free_points(free, n, rng, min_clearance_px, clear)
-    max_range = float(np.hypot(*free.shape))
-    r = virtual_ranges(free, xy, beams, max_range, clear)
-    rc, hit, cmax = corrupt_ranges(r, max_range, rng, corruption or CorruptionConfig())
-    return xy, [Scan(rc[i], float(cmax[i]), "px", 0.0, hit[i]) for i in range(n)]
-
-
-def evaluate_retrieval(free: np.ndarray, graph, encoder: SceneEncoder, queries: int = 200, seed: int = 0,
-                       kmax: int = 20, observations=None, rotations: int = 1,
-                       region_samples: int = REGION_SAMPLES) -> dict:
-    """Top-K accuracy (K = 1..kmax) on one plan. ``observations``: ``(true_xy, scans)``; default corrupted
-    virtual scans.  Node embeddings are (re)computed with ``rotations`` and ``region_samples``
-    (see :func:`add_node_embeddings`; 0 is the paper's one scan per node)."""
-    add_node_embeddings(graph, free, encoder, rotations=rotations, region_samples=region_samples)
-    index = NodeIndex.from_graph(graph)
-    xy, scans = observations if observations is not None else corrupted_queries(free, queries, seed)
-    hits = topk_hits(index, encoder.embed_scans(scans), np.asarray(xy, float), kmax)
-    acc = hits.mean(0)
-    return {"queries": int(len(scans)), "nodes": int(len(index.nodes)),
-            "topk": [float(a) for a in acc], "top1": float(acc[0]), "top5": float(acc[min(4, kmax - 1)]),
-            "top10": float(acc[min(9, kmax - 1)])}
-
-
-# --------------------------------------------------------------------------- validation during training
-
-def _farthest_points(xy: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
-    k = min(k, len(xy))
-    chosen = [int(rng.integers(len(xy)))]
-    d = np.linalg.norm(xy - xy[chosen[0]], axis=1)
-    for _ in range(k - 1):
-        i = int(np.argmax(d))
-        chosen.append(i)
-        d = np.minimum(d, np.linalg.norm(xy - xy[i], axis=1))
-    return np.array(chosen)
-
-
-def validation_metrics(encoder: TorchScanEncoder, plans, config, seed: int = 0, references: int = 80) -> dict:
-    """On validation plans: cosine similarity of positive / negative pairs (clean vs corrupted view),
-    their ROC AUC, and a retrieval proxy -- top-1/5/10 with ``references`` farthest-point scan
-    positions standing in for nodes and the other scans as corrupted queries."""
-    from fprepro.localization.dataset import corrupt_ranges, render
-    rng = np.random.default_rng(seed + 7)
-    size = encoder.size
-    pos, neg, hits = [], [], []
-    for p in plans:
-        clean = encoder.embed_images(render(p.ranges, p.max_range, None, size))
-        r, hit, cmax = corrupt_ranges(p.ranges, p.max_range, rng, config.corruption)
-        noisy = encoder.embed_images(render(r, cmax, hit, size))
-        lab = p.labels(config.dataset)
-        s = clean @ noisy.T
-        pos.append(s[lab == 1])
-        neg.append(s[lab == 0])
-        ref = _farthest_points(p.xy, references, rng)
-        qry = np.setdiff1d(np.arange(p.n), ref)
-        index = NodeIndex(list(ref), p.xy[ref], clean[ref])
-        hits.append(topk_hits(index, noisy[qry], p.xy[qry], 10))
-    pos, neg, hits = np.concatenate(pos), np.concatenate(neg), np.concatenate(hits)
-    return {"pos_mean": float(pos.mean()), "neg_mean": float(neg.mean()), "auc": roc_auc(pos, neg),
-            "proxy_top1": float(hits[:, 0].mean()), "proxy_top5": float(hits[:, 4].mean()),
-            "proxy_top10": float(hits[:, 9].mean())}
-
-
-def roc_auc(pos: np.ndarray, neg: np.ndarray) -> float:
-    """Probability that a random positive scores above a random negative (ties count half)."""
-    if pos.size == 0 or neg.size == 0:
-        return float("nan")
-    allv = np.concatenate([pos, neg])
-    from scipy.stats import rankdata
-    ranks = rankdata(allv)
-    return float((ranks[:pos.size].sum() - pos.size * (pos.size + 1) / 2) / (pos.size * neg.size))
-
-
-# --------------------------------------------------------------------------- evaluation scenes (Fig. 10)
-
-def evaluation_scene_metrics(encoder: SceneEncoder, scenes: Sequence[str] = ("hm3d_1", "hm3d_5", "hm3d_9"),
-                             queries: int = 300, seed: int = 0, kmax: int = 20, progress: bool = False,
-                             sources: Sequence[str] = ("world", "virtual"),
-                             region_samples: Sequence[int] = (REGION_SAMPLES, 0)) -> dict:
-    """Top-K curves (K = 1..kmax) on the evaluation scenes, for every observation source and node descriptor.
-
-    ``world``: outer boundaries from the cluttered pybullet world at true poses
-    (:func:`fprepro.eval.retrieval.world_observations`); ``virtual``:
-    corrupted virtual scans at random free poses (:func:`corrupted_queries`).
-    Keys ``"<source>"`` for the first of ``region_samples`` (the kit's default), ``"<source>_regionM"`` for
-    the others (``M = 0``: the paper's one scan per node).
-    """
-    from tqdm.auto import tqdm
-    from fprepro.floorplan.hm3d import load_hm3d
-    from fprepro.floorplan.interpreter import interpret
-    from fprepro.eval.retrieval import observation_source, world_observations
-    out = {}
-    for src in sources:
-        if src == "world" and observation_source() != "world":
-            continue
-        res = {m: {} for m in region_samples}
-        for i, name in enumerate(tqdm(scenes, desc=f"evaluation scenes ({src})", disable=not progress)):
-            plan = load_hm3d(name)
-            it = interpret(plan)
-            obs = world_observations(name, queries, seed + i) if src == "world" else None
-            for m in region_samples:
-                res[m][name] = evaluate_retrieval(plan.free, it.graph, encoder, queries, seed + i, kmax, obs,
-                                                  region_samples=m)
-        for j, m in enumerate(region_samples):
-            res[m]["mean_top10"] = float(np.mean([res[m][n]["top10"] for n in scenes]))
-            res[m]["region_samples"] = int(m)
-            out[src if j == 0 else f"{src}_region{m}"] = res[m]
-    out["observations"] = {"world": "outer boundaries (perception) of LiDAR frames in the cluttered pybullet "
-                                    "world at seeded free poses, random headings",
-                           "virtual": "virtual scans at random free poses with rotation, scale 0.5-2, "
-                                      "furniture-like occlusions, crops",
-                           "region": "region_samples reference scans per node region (0: one scan per node, "
-                                     "the paper's f_learn)"}
-    return out

@@ -15,23 +15,36 @@ In-batch pair labels come from the IV-B.1 IoU thresholds.
 
 Everything is seeded (numpy and torch); the same config gives the same weights
 on the same machine and thread count.  ``torch.set_num_threads(threads)``.
+
+Swap points (:mod:`fprepro.stages`): ``train(config, model_factory=...)`` trains
+any :class:`~fprepro.stages.TrainableAutoencoder` (default: the modified
+ResNet-18 :class:`~fprepro.localization.model.ScanAutoencoder`), and
+``validate(encoder, plans, config, seed)`` is called after every contrastive
+epoch when given (the command line passes
+:func:`fprepro.eval.retrieval.validation_metrics`; validation knows the true
+poses of its scans, so it belongs to the evaluator).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from fprepro.errors import FpreproError
 from fprepro.localization.contrastive import info_nce
 from fprepro.localization.dataset import (CorruptionConfig, DatasetConfig, PlanScans, ScanDataset, build_dataset,
-                                          corrupt_ranges, render, rotate_ranges)
-from fprepro.localization.model import EncoderConfig, ScanAutoencoder, ScanEncoder, l1_reconstruction_loss
+                                          corrupt_ranges, render)
+from fprepro.localization.encoder import TorchScanEncoder
+from fprepro.localization.model import EncoderConfig, ScanAutoencoder, l1_reconstruction_loss
+from fprepro.paths import file_sha256
+from fprepro.scan import roll_beams
+from fprepro.stages import TrainableAutoencoder
 
 
 @dataclass(frozen=True)
@@ -77,7 +90,7 @@ def profile_config(name: str) -> TrainConfig:
 class TrainResult:
     """A trained encoder and its history (losses and seconds per epoch, validation metrics)."""
 
-    encoder: ScanEncoder
+    encoder: torch.nn.Module
     config: TrainConfig
     dataset_hash: str
     history: list[dict] = field(default_factory=list)
@@ -122,7 +135,7 @@ class PairSampler:
         rp = np.concatenate([self.plans[j].ranges[i][None] for j, i in zip(pid, p_idx)])
         mr = np.array([self.plans[j].max_range for j in pid])
         rot = rng.random(len(ra)) < cfg.anchor_rotate
-        ra = rotate_ranges(ra, np.where(rot, rng.integers(0, ra.shape[1], len(ra)), 0))
+        ra = roll_beams(ra, np.where(rot, rng.integers(0, ra.shape[1], len(ra)), 0))
         img_a = render(ra, mr, None, size)
         r, hit, cmax = corrupt_ranges(rp, mr, rng, cfg.corruption)
         img_p = render(r, cmax, hit, size)
@@ -145,13 +158,12 @@ def ae_images(plans: list[PlanScans], n: int, size: int, rng: np.random.Generato
     r = np.stack([plans[a].ranges[b] for a, b in zip(j, i)])
     mr = np.array([plans[a].max_range for a in j])
     half = n // 2
-    clean = render(rotate_ranges(r[:half], rng.integers(0, r.shape[1], half)), mr[:half], None, size)
+    clean = render(roll_beams(r[:half], rng.integers(0, r.shape[1], half)), mr[:half], None, size)
     rc, hit, cmax = corrupt_ranges(r[half:], mr[half:], rng, corruption)
     return np.concatenate([clean, render(rc, cmax, hit, size)])[:, None]
 
 
 def _progress(iterable, desc, total, progress):
-    from tqdm.auto import tqdm
     return tqdm(iterable, desc=desc, total=total, disable=not progress, leave=False)
 
 
@@ -175,14 +187,28 @@ def _optimise(opt, loss: torch.Tensor, sched=None) -> float:
     return float(loss.detach())
 
 
-def train(config: TrainConfig, dataset: ScanDataset | None = None, progress: bool = True,
-          log=None) -> TrainResult:
-    """Run stage 1 (autoencoder, L1) then stage 2 (InfoNCE) and return the encoder."""
+def contrastive_step(encoder: torch.nn.Module, opt, sampler: PairSampler, tau: float, sched=None) -> tuple[float, int]:
+    """One stage-2 step: a batch of pairs, InfoNCE on the encoder's embeddings; ``(loss, images)``."""
+    x, neg, _ = sampler.batch()
+    return _optimise(opt, info_nce(encoder(torch.from_numpy(x)), torch.from_numpy(neg), tau), sched), len(x)
+
+
+Validator = Callable[[TorchScanEncoder, list, "TrainConfig", int], dict]
+
+
+def train(config: TrainConfig, dataset: ScanDataset | None = None, progress: bool = True, log=None,
+          model_factory: Callable[[EncoderConfig], TrainableAutoencoder] = ScanAutoencoder,
+          validate: Validator | None = None) -> TrainResult:
+    """Run stage 1 (autoencoder, L1) then stage 2 (InfoNCE) and return the encoder.
+
+    ``model_factory(config.encoder)`` builds the model (see the module docstring); ``validate``, if given,
+    scores the encoder on the validation plans after each contrastive epoch (``history[i]["val"]``).
+    """
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     ds = dataset if dataset is not None else build_dataset(config.dataset, progress=progress)
-    model = ScanAutoencoder(config.encoder)
+    model = model_factory(config.encoder)
     result = TrainResult(model.encoder, config, ds.hash)
     say = log or (lambda s: None)
     n_train = ds.n_train
@@ -213,28 +239,16 @@ def train(config: TrainConfig, dataset: ScanDataset | None = None, progress: boo
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, config.contrastive_lr, total_steps=max(total, 2),
                                                 pct_start=0.1) if total > 1 else None
 
-    def contrastive_step():
-        x, neg, _ = sampler.batch()
-        return _optimise(opt, info_nce(enc(torch.from_numpy(x)), torch.from_numpy(neg), config.tau), sched), len(x)
-
     for epoch in range(config.contrastive_epochs):
         enc.train()
-        run = _epoch(contrastive_step, steps, f"contrastive epoch {epoch + 1}", progress)
+        run = _epoch(lambda: contrastive_step(enc, opt, sampler, config.tau, sched), steps,
+                     f"contrastive epoch {epoch + 1}", progress)
         extra = {}
-        if ds.val:
-            from fprepro.localization.retrieval import TorchScanEncoder, validation_metrics
-            extra["val"] = validation_metrics(TorchScanEncoder(enc), ds.val, config, seed=config.seed)
+        if ds.val and validate is not None:
+            extra["val"] = validate(TorchScanEncoder(enc), ds.val, config, config.seed)
         record("contrastive", epoch, *run, **extra)
     enc.eval()
     return result
-
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def save_encoder(result: TrainResult, weights: Path, card: Path, extra: dict | None = None) -> dict:
@@ -243,7 +257,7 @@ def save_encoder(result: TrainResult, weights: Path, card: Path, extra: dict | N
     weights.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().clone() for k, v in result.encoder.state_dict().items()}
     torch.save(state, weights)
-    info = {"weights": weights.name, "sha256": sha256(weights), "bytes": weights.stat().st_size,
+    info = {"weights": weights.name, "sha256": file_sha256(weights), "bytes": weights.stat().st_size,
             "encoder": result.config.encoder.to_dict(), "train_config": result.config.to_dict(),
             "dataset_hash": result.dataset_hash, "history": result.history,
             "epoch_seconds": result.epoch_seconds, "torch": torch.__version__}
@@ -252,12 +266,3 @@ def save_encoder(result: TrainResult, weights: Path, card: Path, extra: dict | N
     info.update(extra or {})
     card.write_text(json.dumps(info, indent=1) + "\n")
     return info
-
-
-def update_card_evaluation(weights: Path, card: Path, progress: bool = False) -> dict:
-    """Load the encoder at ``weights`` (hash-checked) and write its evaluation-scene metrics into ``card``."""
-    from fprepro.localization.retrieval import evaluation_scene_metrics, load_encoder
-    info = json.loads(Path(card).read_text())
-    info["evaluation"] = evaluation_scene_metrics(load_encoder(weights, card), progress=progress)
-    Path(card).write_text(json.dumps(info, indent=1) + "\n")
-    return info["evaluation"]

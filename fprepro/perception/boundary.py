@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from fprepro.scan import DEFAULT_BEAMS, Scan
-from fprepro.sim.observation import PointCloud
+from fprepro.sensors import PointCloud
 
 
 def angle_bins(x: np.ndarray, y: np.ndarray, beams: int) -> np.ndarray:

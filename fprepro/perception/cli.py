@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 
-from fprepro.floorplan.io import load_floorplan
+from fprepro.eval.perception import evaluate_perception
+from fprepro.floorplan.sources import SOURCE_HELP, open_floorplan
+from fprepro.geometry import check_scale
 
 
 def add_commands(sub) -> None:
@@ -19,7 +21,7 @@ def add_commands(sub) -> None:
                                    "floorplan's virtual scan at the true pose (IoU), and count the nodes of the "
                                    "egocentric waypoint subgraph (III-B.1).")
     p.add_argument("--floorplan", required=True, metavar="IMAGE",
-                   help="floorplan image (free space bright), or hm3d_1 ... hm3d_9 for ir-sim's HM3D-derived maps")
+                   help=SOURCE_HELP)
     p.add_argument("--meters-per-pixel", dest="sim_scale", required=True, type=float, metavar="S",
                    help="true scale of the world in metres per pixel (simulator and evaluator only)")
     p.add_argument("--poses", type=int, default=10, metavar="N", help="random free poses (default 10)")
@@ -32,21 +34,9 @@ def add_commands(sub) -> None:
     p.set_defaults(func=run_perceive)
 
 
-def _plan(name: str, threshold: float | None):
-    """A floorplan image, or one of the HM3D-derived maps by name (hatching filled)."""
-    from pathlib import Path
-
-    from fprepro.floorplan.hm3d import HM3D_SCENES, load_hm3d
-    if name in HM3D_SCENES and not Path(name).exists():
-        return load_hm3d(name)
-    return load_floorplan(name, threshold)
-
-
 def run_perceive(args) -> int:
-    from fprepro.geometry import check_scale
-    from fprepro.eval.perception import evaluate_perception
     scale = check_scale(args.sim_scale)
-    plan = _plan(args.floorplan, args.threshold)
+    plan = open_floorplan(args.floorplan, args.threshold)
     report = evaluate_perception(plan, scale, args.poses, args.seed, args.clutter)
     if args.json:
         print(json.dumps(report))

@@ -36,8 +36,7 @@ import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D
-from fprepro.sim.config import PerceptionSpec
-from fprepro.sim.observation import PointCloud
+from fprepro.sensors import PerceptionSpec, PointCloud
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 

@@ -12,12 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from fprepro.geometry import Pose2D
+from fprepro.floorplan.gvd import brushfire_gvd
 from fprepro.perception.boundary import outer_boundary, raw_slice
 from fprepro.perception.occupancy import EgocentricMap, FlatMap
 from fprepro.perception.waypoints import WaypointSubgraph, waypoint_subgraph
 from fprepro.scan import Scan
-from fprepro.sim.config import Environment, PerceptionSpec, RobotSpec
-from fprepro.sim.observation import Observation, PointCloud
+from fprepro.sensors import Observation, PerceptionSpec, PointCloud, RobotSpec
+from fprepro.stages import GVDMethod
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,7 @@ class Perception:
     spec: PerceptionSpec
     robot: RobotSpec
     prune_radius_m: float = 0.8
+    gvd: GVDMethod = brushfire_gvd      # the waypoint subgraph's GVD method, the floorplan's by default
     odom: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
     map: EgocentricMap = field(init=False)
 
@@ -45,7 +47,8 @@ class Perception:
         self.map = EgocentricMap(self.spec, (self.robot.floor_clearance, self.robot.height))
 
     @classmethod
-    def from_environment(cls, env: Environment) -> "Perception":
+    def from_environment(cls, env) -> "Perception":
+        """From anything with ``perception`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`)."""
         return cls(env.perception, env.robot)
 
     def boundaries(self, cloud: PointCloud) -> tuple[Scan, Scan]:
@@ -59,6 +62,6 @@ class Perception:
         self.odom = obs.odometry.apply(self.odom)
         self.map.update(obs.cloud, self.odom)
         flat = self.map.flatten()
-        wp = waypoint_subgraph(flat, self.prune_radius_m) if waypoints else None
+        wp = waypoint_subgraph(flat, self.prune_radius_m, self.gvd) if waypoints else None
         ob, rs = self.boundaries(obs.cloud)
         return PerceptionResult(ob, rs, wp, flat, self.odom)

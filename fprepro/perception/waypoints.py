@@ -19,7 +19,9 @@ import networkx as nx
 import numpy as np
 
 from fprepro.floorplan.ftg import extract_ftg
+from fprepro.floorplan.gvd import brushfire_gvd
 from fprepro.perception.occupancy import FlatMap
+from fprepro.stages import GVDMethod
 
 
 @dataclass(frozen=True)
@@ -68,12 +70,13 @@ def to_metres(g: nx.Graph, flat: FlatMap) -> nx.Graph:
     return out
 
 
-def waypoint_subgraph(flat: FlatMap, prune_radius_m: float = 0.8) -> WaypointSubgraph:
-    """The waypoint subgraph of a flattened egocentric map."""
+def waypoint_subgraph(flat: FlatMap, prune_radius_m: float = 0.8,
+                      gvd: GVDMethod = brushfire_gvd) -> WaypointSubgraph:
+    """The waypoint subgraph of a flattened egocentric map (``gvd``: the same GVD method as the floorplan's)."""
     free = flat.free
     if not free.any():
         return WaypointSubgraph(nx.Graph(), np.zeros_like(free), flat)
-    ftg = extract_ftg(free, prune_radius=prune_radius_m / flat.cell)
+    ftg = extract_ftg(free, prune_radius=prune_radius_m / flat.cell, gvd=gvd)
     rows, cols = free.shape
     g = largest_component(ftg.graph, (cols / 2.0, rows / 2.0))
     return WaypointSubgraph(to_metres(g, flat), ftg.gvd, flat)

@@ -17,42 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.floorplan.io import Floorplan
+from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, check_scale
 from fprepro.paths import ENVIRONMENT, REPO
-
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """Body and sensor mount (metres)."""
-
-    radius: float = 0.20
-    height: float = 0.60
-    sensor_height: float = 0.55
-    floor_clearance: float = 0.10
-    max_step: float = 0.05
-
-
-@dataclass(frozen=True)
-class LidarSpec:
-    """A multi-ring spinning LiDAR (VLP-16-like by default)."""
-
-    rings: int = 16
-    elevation_min_deg: float = -15.0
-    elevation_max_deg: float = 15.0
-    azimuth_steps: int = 1800
-    rate_hz: float = 10.0
-    max_range: float = 100.0
-    min_range: float = 0.30
-    range_noise_sigma: float = 0.03
-    threads: int = 2
-
-    @property
-    def rays(self) -> int:
-        return self.rings * self.azimuth_steps
-
-    def elevations(self) -> np.ndarray:
-        """Ring elevations (radians), ring 0 lowest."""
-        return np.deg2rad(np.linspace(self.elevation_min_deg, self.elevation_max_deg, self.rings))
+from fprepro.sensors import LidarSpec, PerceptionSpec, RobotSpec
 
 
 @dataclass(frozen=True)
@@ -63,26 +32,6 @@ class OdometryNoise:
     alpha2: float = 0.01
     alpha3: float = 0.05
     alpha4: float = 0.01
-
-
-@dataclass(frozen=True)
-class PerceptionSpec:
-    """Robot-side settings of III-B (metres, log-odds); no floorplan scale."""
-
-    cell: float = 0.10
-    size_xy: float = 16.0
-    size_z: float = 2.0
-    log_odds_hit: float = 0.85
-    log_odds_miss: float = -0.4
-    log_odds_min: float = -2.0
-    log_odds_max: float = 3.5
-    occupied_threshold: float = 0.0
-    free_threshold: float = 0.0
-    ray_step: float = 0.5
-    beams: int = 360
-    boundary_min_height: float = 0.15
-    boundary_max_height: float = 2.20
-    slice_max_elevation_deg: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -237,14 +186,6 @@ def check_environment(env: Environment) -> None:
         raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
 
 
-def floorplan_for(scene: SceneSpec):
-    """The :class:`fprepro.floorplan.io.Floorplan` a scene's ``source`` names."""
-    from fprepro.floorplan.io import load_floorplan
-    kind, _, arg = scene.source.partition(":")
-    if kind == "hm3d" and arg:
-        from fprepro.floorplan.hm3d import load_hm3d
-        return load_hm3d(arg)
-    if kind == "generated" and arg:
-        from fprepro.floorplan.generator import generated_plans
-        return generated_plans([int(arg)])[0]
-    return load_floorplan(REPO / scene.source)
+def floorplan_for(scene: SceneSpec) -> Floorplan:
+    """The :class:`fprepro.floorplan.io.Floorplan` a scene's ``source`` names (paths relative to the repository)."""
+    return open_floorplan(scene.source, base=REPO)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
+from skimage.graph import route_through_array
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import clearance
@@ -22,7 +23,6 @@ from fprepro.sim.world import World
 def route(world: World, start_m: tuple[float, float], goal_m: tuple[float, float], radius: float,
           spacing: float = 0.25) -> np.ndarray:
     """Waypoints ``(n, 2)`` in world metres from start to goal, about ``spacing`` apart."""
-    from skimage.graph import route_through_array
     s = world.meters_per_pixel
     free = world.free_with_clutter()
     d = clearance(free) * s

@@ -17,8 +17,7 @@ import numpy as np
 import pybullet as pb
 
 from fprepro.geometry import Pose2D
-from fprepro.sim.config import LidarSpec
-from fprepro.sim.observation import PointCloud
+from fprepro.sensors import LidarSpec, PointCloud
 
 MAX_BATCH = pb.MAX_RAY_INTERSECTION_BATCH_SIZE - 1
 

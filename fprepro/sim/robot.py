@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
-from fprepro.geometry import Pose2D, wrap_angle
-from fprepro.sim.config import OdometryNoise, RobotSpec
-from fprepro.sim.observation import OdometryIncrement, compose, relative
+from fprepro.geometry import Pose2D, compose_pose, relative_pose, wrap_angle
+from fprepro.sensors import OdometryIncrement, RobotSpec
+from fprepro.sim.config import OdometryNoise
 from fprepro.sim.world import World
 
 CONTACT_MARGIN = 0.0
@@ -113,7 +113,7 @@ class Robot:
             if self.collides(nxt):
                 break
             pose, done = nxt, k
-        self._pending = compose(self._pending, relative(pose, self.pose))
+        self._pending = compose_pose(self._pending, relative_pose(pose, self.pose))
         self.pose = pose
         return MoveResult(done / steps, done < steps)
 

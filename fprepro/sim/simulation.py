@@ -1,7 +1,7 @@
 """One simulated run: world + robot + LiDAR, split into what the robot sees and the truth (paper IV).
 
 :class:`Simulation` is the only door between the two sides: ``command`` drives
-the robot, ``observe`` returns an :class:`~fprepro.sim.observation.Observation`
+the robot, ``observe`` returns an :class:`~fprepro.sensors.Observation`
 (point cloud in the sensor frame, odometry increment) for the robot side, and
 ``ground_truth`` returns the true pose and scale for the evaluator only.
 """
@@ -10,13 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D, check_scale, pose_pixels_to_meters
 from fprepro.sim.config import ClutterSpec, Environment, SceneSpec, floorplan_for, load_environment
 from fprepro.sim.lidar import Lidar
-from fprepro.sim.observation import GroundTruth, Observation
+from fprepro.sensors import Observation
+from fprepro.sim.observation import GroundTruth
 from fprepro.sim.robot import MoveResult, Robot
 from fprepro.sim.world import World, build_world, configuration_space
 
@@ -100,7 +102,6 @@ def scene_simulation(name: str, start_index: int = 0, seed: int = 0, env: Enviro
 def sample_free_poses(world: World, radius: float, n: int, rng: np.random.Generator,
                       margin: float = 0.05) -> list[Pose2D]:
     """``n`` seeded poses (floorplan pixels) in the largest reachable part of the free space with clutter."""
-    from scipy import ndimage
     s = world.meters_per_pixel
     cs = configuration_space(world.free_with_clutter(), (radius + margin) / s)
     labels, k = ndimage.label(cs)

@@ -24,9 +24,6 @@ Each world owns its ``BulletClient``; there is no global pybullet connection.
 """
 from __future__ import annotations
 
-import os
-import sys
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +31,7 @@ import pybullet as pb
 from pybullet_utils.bullet_client import BulletClient
 from scipy import ndimage
 
+from fprepro.console import quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan, clearance
 from fprepro.geometry import check_scale, pixels_to_meters
@@ -314,28 +312,9 @@ class World:
         self.close()
 
 
-@contextmanager
-def _quiet_stdout():
-    """Silence the C-level stdout for a moment (pybullet's connect prints ``argv[0]=`` there)."""
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError):
-        yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    try:
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
-
 def new_client() -> BulletClient:
     """A fresh pybullet DIRECT client, one per world (no global connection)."""
-    with _quiet_stdout():
+    with quiet_fds(stdout=True, stderr=False):
         return BulletClient(connection_mode=pb.DIRECT)
 
 

@@ -1,0 +1,43 @@
+"""One floorplan argument for every command: a file, a shipped map name, or a generated plan.
+
+``open_floorplan(source)`` accepts
+
+- ``hm3d_1`` ... ``hm3d_9`` or ``hm3d:hm3d_N`` -- ir-sim's HM3D-derived maps (hatching filled);
+- ``generated:SEED`` -- a plan of :mod:`fprepro.floorplan.generator`;
+- anything else -- an image file (any OpenCV-readable file, free space bright), relative to
+  ``base`` when given and the file is not found as written.
+
+A file that exists wins over a map name, so a user's ``hm3d_1`` file is read as a file.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.generator import generated_plans
+from fprepro.floorplan.hm3d import HM3D_SCENES, load_hm3d
+from fprepro.floorplan.io import Floorplan, load_floorplan
+
+SOURCE_HELP = ("floorplan image (free space bright), hm3d_1 ... hm3d_9 for ir-sim's HM3D-derived maps, "
+               "or generated:SEED")
+
+
+def open_floorplan(source: str, threshold: float | None = None, base: Path | str | None = None) -> Floorplan:
+    """The floorplan ``source`` names (see the module docstring); ``threshold`` applies to image files only."""
+    source = str(source)
+    if Path(source).exists():
+        return load_floorplan(source, threshold)
+    kind, _, arg = source.partition(":")
+    name = arg if kind == "hm3d" and arg else source
+    if name in HM3D_SCENES or (kind == "generated" and arg):
+        if threshold is not None:
+            raise FpreproError(f"--threshold does not apply to {source} (a shipped map, already binary)")
+        if kind == "generated":
+            try:
+                return generated_plans([int(arg)])[0]
+            except ValueError:
+                raise FpreproError(f"generated:SEED needs an integer seed, got {arg!r}") from None
+        return load_hm3d(name)
+    if base is not None and (Path(base) / source).exists():
+        return load_floorplan(Path(base) / source, threshold)
+    return load_floorplan(source, threshold)

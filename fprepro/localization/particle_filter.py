@@ -1,0 +1,460 @@
+"""Particle filter smoothing with the GPS-like Gaussian-mixture sensor model (paper III-C.3).
+
+Monte Carlo localization [9] on the scaleless floorplan.  Particles
+``(x, y, theta)`` live in the **floorplan frame** (pixels, radians); the
+robot's odometry increments are in **metres**.  The floorplan's scale is never
+given: :class:`ScaleEstimator` estimates floorplan pixels per metre online from
+the scales of the accepted SIFT hypotheses (III-C.2), and that estimate
+converts odometry translations and the sensor model's standard deviation from
+metres to pixels.
+
+Sensor model (the paper's equation).  The ``K`` accepted pose hypotheses
+``mu_k`` are the means of equal-weight Gaussians with a predefined covariance
+``Sigma = diag(sigma_xy^2, sigma_xy^2, sigma_theta^2)``::
+
+    p(x) = sum_{k=1..K} 1/K * 1/sqrt((2 pi)^3 det Sigma_k)
+                            * exp(-1/2 (x - mu_k)^T Sigma_k^-1 (x - mu_k))
+
+with the heading residual wrapped to ``(-pi, pi]``.  :func:`mixture_log_density`
+computes its logarithm with ``scipy.special.logsumexp``; each update adds it to
+the particles' log weights.
+
+Motion model: the odometry model of Probabilistic Robotics (Table 5.6,
+rot1-trans-rot2), sampled per particle in metres and radians.
+
+Resampling: low-variance (systematic) resampling when the effective sample
+size ``1 / sum w_i^2`` drops below ``resample_threshold * N``.  No update (and
+no resampling) happens when there is no hypothesis.
+
+Extension beyond the paper -- **sensor resetting** (``FilterConfig.injection``,
+Lenser & Veloso 2000; cf. Augmented MCL, Probabilistic Robotics Table 8.3): when
+the filter has lost track, a fraction ``injection`` of the particles is re-drawn
+from the current hypotheses' mixture before weighting.  This gives global
+localization and kidnap recovery.  *Lost* means: the weighted mean of the
+particles' likelihood, relative to the mixture's peak density, has stayed below
+``lost_likelihood`` (default ``exp(-9/2)``, a particle cloud on average three
+standard deviations from every hypothesis) for ``lost_updates`` consecutive
+updates.  ``injection=0`` is the paper's filter.
+
+Everything is vectorised over particles; there is no global state and every
+random draw uses the ``numpy.random.Generator`` passed in.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.special import logsumexp
+
+from fprepro.errors import FpreproError
+from fprepro.geometry import Pose2D, wrap_angle
+from fprepro.stages import PoseHypothesis, SensorModel
+
+LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+def wrap_residual(a):
+    """Wrap angle residuals (radians) to ``(-pi, pi]``: ``pi`` and ``-pi`` both map to ``pi``."""
+    return np.pi - (np.pi - np.asarray(a, dtype=float)) % (2.0 * np.pi)
+
+
+def _positive(name: str, value: float, allow_zero: bool = False) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        need = "non-negative" if allow_zero else "positive"
+        raise FpreproError(f"{name} must be a {need} finite number, got {value!r}")
+    return v
+
+
+def _pose_rows(hypotheses: Sequence[PoseHypothesis]) -> np.ndarray:
+    return np.array([h.pose.as_array() for h in hypotheses], dtype=float).reshape(-1, 3)
+
+
+# ---------------------------------------------------------------------------- sensor model (III-C.3)
+
+def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """``log p(x)`` of the paper's equal-weight ``K``-Gaussian mixture at each particle.
+
+    ``particles`` ``(N, 3)`` and ``means`` ``(K, 3)`` are ``(x, y, theta)`` in pixels and radians;
+    ``sigma`` ``(3,)`` (or ``(K, 3)``, one per component) are the standard deviations, so
+    ``Sigma_k = diag(sigma^2)``.  Returns ``(N,)``, normalising constants included.
+    """
+    x = np.asarray(particles, dtype=float).reshape(-1, 3)
+    mu = np.asarray(means, dtype=float).reshape(-1, 3)
+    if len(mu) == 0:
+        raise FpreproError("the Gaussian mixture needs at least one mean (hypothesis)")
+    s = np.broadcast_to(np.asarray(sigma, dtype=float), mu.shape)
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise FpreproError(f"mixture standard deviations must be positive, got {np.asarray(sigma).tolist()}")
+    d = x[:, None, :] - mu[None, :, :]                                     # (N, K, 3)
+    d[..., 2] = wrap_residual(d[..., 2])
+    maha = np.sum((d / s[None]) ** 2, axis=-1)                             # (N, K)
+    log_norm = -0.5 * (3 * LOG_2PI + np.sum(np.log(s ** 2), axis=-1))     # (K,) = -1/2 log((2pi)^3 det)
+    return logsumexp(log_norm[None, :] - 0.5 * maha, axis=1) - np.log(len(mu))
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The paper's "predefined" standard deviations of the GPS-like model.
+
+    ``sigma_xy_m`` = 0.3 m: about the spread of SIFT position fits on a
+    floorplan (a few pixels at typical 20-50 px/m, plus the scale error);
+    ``sigma_theta`` = 0.15 rad (~9 deg): SIFT rotation fits are sharper than
+    that, but the floorplan's walls are not exactly the scan's.
+    """
+
+    sigma_xy_m: float = 0.3
+    sigma_theta: float = 0.15
+
+    def __post_init__(self):
+        _positive("sigma_xy_m", self.sigma_xy_m)
+        _positive("sigma_theta", self.sigma_theta)
+
+
+class GaussianMixtureSensorModel:
+    """The paper's sensor model as a :class:`fprepro.stages.SensorModel`.
+
+    ``sigma_xy_m`` is converted to pixels with the robot's scale estimate
+    ``pixels_per_meter``; if that is ``None``, with the median scale of the
+    hypotheses themselves.  Components have equal weights ``1/K`` (the paper's
+    equation), whatever their IoU.
+    """
+
+    def __init__(self, config: SensorConfig | None = None):
+        self.config = config or SensorConfig()
+
+    def sigma(self, pixels_per_meter: float) -> np.ndarray:
+        """``(sigma_x, sigma_y, sigma_theta)`` in pixels and radians."""
+        ppm = _positive("pixels_per_meter", pixels_per_meter)
+        s = self.config.sigma_xy_m * ppm
+        return np.array([s, s, self.config.sigma_theta])
+
+    def log_likelihood(self, particles: np.ndarray, hypotheses: Sequence[PoseHypothesis],
+                       pixels_per_meter: float | None) -> np.ndarray:
+        n = len(np.asarray(particles).reshape(-1, 3))
+        if not hypotheses:
+            return np.zeros(n)
+        if pixels_per_meter is None:
+            pixels_per_meter = float(np.median([h.pixels_per_meter for h in hypotheses]))
+        return mixture_log_density(particles, _pose_rows(hypotheses), self.sigma(pixels_per_meter))
+
+
+# ---------------------------------------------------------------------------- online scale estimate
+
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    """The lower weighted median: the smallest value whose cumulative weight reaches half the total."""
+    order = np.argsort(values)
+    v, w = np.asarray(values, float)[order], np.asarray(weights, float)[order]
+    c = np.cumsum(w)
+    return float(v[np.searchsorted(c, 0.5 * c[-1])])
+
+
+class ScaleEstimator:
+    """The robot's online estimate of floorplan pixels per metre from accepted hypotheses.
+
+    Keeps the log-scales of the most recent ``window`` accepted hypotheses,
+    weighted by IoU (``weight_by_iou``); the estimate is ``exp`` of their
+    weighted median, and its uncertainty is ``1.4826 * MAD / sqrt(n_eff)`` in log
+    space (``n_eff = (sum w)^2 / sum w^2``), reported as a relative standard
+    deviation.  The median ignores up to half of the fits being wrong (a scale
+    off by 2x from a wrong SIFT match).
+    """
+
+    def __init__(self, window: int = 200, weight_by_iou: bool = True):
+        if int(window) < 1:
+            raise FpreproError(f"ScaleEstimator window must be at least 1, got {window!r}")
+        self.window = int(window)
+        self.weight_by_iou = bool(weight_by_iou)
+        self._log_scales: deque[float] = deque(maxlen=self.window)
+        self._weights: deque[float] = deque(maxlen=self.window)
+        self.count = 0                                  # accepted values ever seen
+
+    def update(self, hypotheses: Sequence[PoseHypothesis]) -> float | None:
+        """Add the hypotheses' scales (non-finite or non-positive ones are skipped); return :attr:`value`."""
+        for h in hypotheses:
+            s = float(h.pixels_per_meter)
+            if not np.isfinite(s) or s <= 0:
+                continue
+            w = max(float(h.iou), 1e-6) if self.weight_by_iou else 1.0
+            self._log_scales.append(np.log(s))
+            self._weights.append(w)
+            self.count += 1
+        return self.value
+
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array(self._log_scales), np.array(self._weights)
+
+    @property
+    def value(self) -> float | None:
+        """Pixels per metre, or ``None`` before any accepted hypothesis."""
+        if not self._log_scales:
+            return None
+        return float(np.exp(weighted_median(*self._arrays())))
+
+    @property
+    def relative_std(self) -> float | None:
+        """Relative standard deviation of :attr:`value`; ``None`` before any, ``inf`` with a single value."""
+        if not self._log_scales:
+            return None
+        v, w = self._arrays()
+        if len(v) < 2:
+            return float("inf")
+        mad = weighted_median(np.abs(v - weighted_median(v, w)), w)
+        n_eff = w.sum() ** 2 / np.sum(w ** 2)
+        s_log = 1.4826 * mad / np.sqrt(n_eff)
+        return float(np.sqrt(np.expm1(s_log ** 2)))   # std / mean of a log-normal
+
+
+# ---------------------------------------------------------------------------- the filter
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Particle filter parameters; units are metres and radians unless named ``_px``.
+
+    Motion noise (Probabilistic Robotics' odometry model, variance form as in
+    ROS AMCL): ``std(rot) = sqrt(alpha1 rot^2 + alpha2 trans^2)``,
+    ``std(trans) = sqrt(alpha3 trans^2 + alpha4 (rot1^2 + rot2^2))``.  Defaults
+    0.1 / 0.05 / 0.1 / 0.05: a wheeled robot's odometry drifting ~30 % of a
+    turn's angle and ~30 % of a step's length at 1-sigma per step -- pessimistic
+    enough that the particle cloud covers the drift between SIFT fixes.
+
+    ``prior_pixels_per_meter`` (20, i.e. 5 cm pixels) is a broad guess used only
+    to size noise before any scale estimate exists (never to place particles):
+    before the first hypothesis, :meth:`ParticleFilter.predict` applies only
+    the rotation and diffuses positions by ``trans * prior_pixels_per_meter``.
+
+    ``injection`` (0.1), ``lost_likelihood``, ``lost_updates``: sensor resetting,
+    the labelled extension of the module docstring; ``injection=0`` is the paper.
+    """
+
+    particles: int = 1000
+    alpha1: float = 0.1          # rotation noise from rotation (rad^2 / rad^2)
+    alpha2: float = 0.05         # rotation noise from translation (rad^2 / m^2)
+    alpha3: float = 0.1          # translation noise from translation (m^2 / m^2)
+    alpha4: float = 0.05         # translation noise from rotation (m^2 / rad^2)
+    resample_threshold: float = 0.5
+    init_sigma_xy_m: float = 0.5
+    init_sigma_theta: float = 0.2
+    prior_pixels_per_meter: float = 20.0
+    injection: float = 0.1
+    lost_likelihood: float = float(np.exp(-4.5))
+    lost_updates: int = 2
+
+    def __post_init__(self):
+        if int(self.particles) < 1:
+            raise FpreproError(f"FilterConfig.particles must be at least 1, got {self.particles!r}")
+        for name in ("alpha1", "alpha2", "alpha3", "alpha4", "init_sigma_xy_m", "init_sigma_theta"):
+            _positive(f"FilterConfig.{name}", getattr(self, name), allow_zero=True)
+        _positive("FilterConfig.prior_pixels_per_meter", self.prior_pixels_per_meter)
+        if not 0.0 <= float(self.resample_threshold) <= 1.0:
+            raise FpreproError(f"FilterConfig.resample_threshold must be in [0, 1], got {self.resample_threshold!r}")
+        if not 0.0 <= float(self.injection) <= 1.0:
+            raise FpreproError(f"FilterConfig.injection must be in [0, 1], got {self.injection!r}")
+        if not 0.0 < float(self.lost_likelihood) <= 1.0:
+            raise FpreproError(f"FilterConfig.lost_likelihood must be in (0, 1], got {self.lost_likelihood!r}")
+        if int(self.lost_updates) < 1:
+            raise FpreproError(f"FilterConfig.lost_updates must be at least 1, got {self.lost_updates!r}")
+
+
+def low_variance_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Low-variance (systematic) resampling: ``N`` indices drawn in proportion to ``weights``."""
+    w = np.asarray(weights, dtype=float)
+    n = len(w)
+    c = np.cumsum(w / w.sum())
+    positions = (rng.uniform(0.0, 1.0 / n) + np.arange(n) / n)
+    return np.minimum(np.searchsorted(c, positions, side="right"), n - 1)
+
+
+def circular_mean(angles: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """Weighted circular mean ``atan2(sum w sin, sum w cos)`` in ``[-pi, pi)``."""
+    a = np.asarray(angles, dtype=float)
+    w = np.ones_like(a) if weights is None else np.asarray(weights, dtype=float)
+    return float(wrap_angle(np.arctan2(np.sum(w * np.sin(a)), np.sum(w * np.cos(a)))))
+
+
+def odometry_to_rtr(delta_m: Pose2D) -> tuple[float, float, float]:
+    """An odometry increment (in the previous odometry pose's frame) as ``(rot1, trans, rot2)``."""
+    trans = float(np.hypot(delta_m.x, delta_m.y))
+    rot1 = float(np.arctan2(delta_m.y, delta_m.x)) if trans > 1e-9 else 0.0
+    return rot1, trans, float(wrap_residual(delta_m.theta - rot1))
+
+
+class ParticleFilter:
+    """MCL on the floorplan (III-C.3): odometry in metres, hypotheses and particles in pixels.
+
+    ``particles`` ``(N, 3)`` are ``(x, y, theta)``; ``weights`` ``(N,)`` sum to one
+    (kept internally as ``log_weights``).  Call :meth:`init_tracking` or
+    :meth:`init_global` first.  ``rng`` defaults to ``default_rng(0)``, so a run
+    is reproducible unless the caller passes another generator.
+    """
+
+    def __init__(self, config: FilterConfig | None = None, sensor_model: SensorModel | None = None,
+                 rng: np.random.Generator | None = None):
+        self.config = config or FilterConfig()
+        self.sensor_model = sensor_model if sensor_model is not None else GaussianMixtureSensorModel()
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.particles: np.ndarray | None = None
+        self.log_weights: np.ndarray | None = None
+        self.lost_count = 0
+        self.injected = 0            # particles injected by the last update
+
+    # -- state
+    @property
+    def weights(self) -> np.ndarray:
+        self._check_ready()
+        return np.exp(self.log_weights)
+
+    @property
+    def ess(self) -> float:
+        """Effective sample size ``1 / sum w_i^2``."""
+        return float(1.0 / np.sum(self.weights ** 2))
+
+    def _check_ready(self):
+        if self.particles is None:
+            raise FpreproError("the particle filter is not initialised: call init_tracking or init_global first")
+
+    def _set(self, particles: np.ndarray):
+        particles[:, 2] = wrap_angle(particles[:, 2])
+        self.particles = particles
+        self.log_weights = np.full(len(particles), -np.log(len(particles)))
+        self.lost_count = 0
+
+    # -- initialisation
+    def init_tracking(self, pose_px: Pose2D, pixels_per_meter_guess: float | None = None) -> None:
+        """Particles Gaussian around a known start pose (pixels); the guess sizes ``init_sigma_xy_m``."""
+        c = self.config
+        ppm = c.prior_pixels_per_meter if pixels_per_meter_guess is None else \
+            _positive("pixels_per_meter_guess", pixels_per_meter_guess)
+        sd = np.array([c.init_sigma_xy_m * ppm, c.init_sigma_xy_m * ppm, c.init_sigma_theta])
+        self._set(pose_px.as_array() + self.rng.normal(size=(c.particles, 3)) * sd)
+
+    def init_global(self, free: np.ndarray, n: int | None = None) -> None:
+        """Particles uniform over the free cells of an ``(H, W)`` bool mask, headings uniform."""
+        free = np.asarray(free)
+        if free.ndim != 2:
+            raise FpreproError(f"init_global needs an (H, W) free mask, got shape {free.shape}")
+        rows, cols = np.nonzero(free.astype(bool))
+        if len(rows) == 0:
+            raise FpreproError("init_global: the free mask has no free cell")
+        n = self.config.particles if n is None else int(n)
+        if n < 1:
+            raise FpreproError(f"init_global: particles must be at least 1, got {n}")
+        pick = self.rng.integers(len(rows), size=n)
+        u = self.rng.uniform(size=(n, 2))
+        theta = self.rng.uniform(-np.pi, np.pi, size=n)
+        self._set(np.stack([cols[pick] + u[:, 0], rows[pick] + u[:, 1], theta], axis=1))
+
+    # -- motion
+    def predict(self, delta_m: Pose2D, pixels_per_meter: float | None, scale_rel_std: float = 0.0) -> None:
+        """Sample the odometry motion model for every particle.
+
+        Noise is drawn in metres and radians; the translation is converted to
+        pixels with ``pixels_per_meter`` (optionally jittered per particle by a
+        log-normal of relative std ``scale_rel_std``, the scale estimate's own
+        uncertainty).  With ``pixels_per_meter=None`` only the rotation is
+        applied and positions diffuse by ``trans * prior_pixels_per_meter``.
+        """
+        self._check_ready()
+        c, n = self.config, len(self.particles)
+        rot1, trans, rot2 = odometry_to_rtr(delta_m)
+        # backward motion: rot1 ~ pi is a reversed step, not a half turn (as ROS AMCL)
+        r1n = min(abs(rot1), abs(wrap_residual(rot1 - np.pi)))
+        r2n = min(abs(rot2), abs(wrap_residual(rot2 - np.pi)))
+        sd_r1 = np.sqrt(c.alpha1 * r1n ** 2 + c.alpha2 * trans ** 2)
+        sd_t = np.sqrt(c.alpha3 * trans ** 2 + c.alpha4 * (r1n ** 2 + r2n ** 2))
+        sd_r2 = np.sqrt(c.alpha1 * r2n ** 2 + c.alpha2 * trans ** 2)
+        e = self.rng.normal(size=(n, 3))
+        r1 = rot1 + sd_r1 * e[:, 0]
+        t = trans + sd_t * e[:, 1]
+        r2 = rot2 + sd_r2 * e[:, 2]
+        p = self.particles
+        if pixels_per_meter is None:
+            p[:, :2] += self.rng.normal(size=(n, 2)) * (trans * c.prior_pixels_per_meter)
+        else:
+            ppm = _positive("pixels_per_meter", pixels_per_meter) * np.ones(n)
+            rel = _positive("scale_rel_std", scale_rel_std, allow_zero=True)
+            if rel > 0:
+                ppm = ppm * np.exp(rel * self.rng.normal(size=n))
+            heading = p[:, 2] + r1
+            p[:, 0] += t * ppm * np.cos(heading)
+            p[:, 1] += t * ppm * np.sin(heading)
+        p[:, 2] = wrap_angle(p[:, 2] + r1 + r2)
+
+    # -- measurement
+    def _lost(self, log_lik: np.ndarray, hypotheses: Sequence[PoseHypothesis], ppm: float | None) -> bool:
+        peak = np.max(self.sensor_model.log_likelihood(_pose_rows(hypotheses), hypotheses, ppm))
+        mean_ratio = logsumexp(self.log_weights + log_lik) - peak
+        return bool(mean_ratio < np.log(self.config.lost_likelihood))
+
+    def _inject(self, hypotheses: Sequence[PoseHypothesis], ppm: float | None, log_lik: np.ndarray) -> None:
+        """Sensor resetting: re-draw ``injection * N`` particles from the hypotheses' mixture."""
+        n = len(self.particles)
+        m = int(round(self.config.injection * n))
+        if m == 0:
+            return
+        if ppm is None:
+            ppm = float(np.median([h.pixels_per_meter for h in hypotheses]))
+        gm = isinstance(self.sensor_model, GaussianMixtureSensorModel)
+        sc = self.sensor_model.config if gm else SensorConfig()     # another model: the default spread
+        sd = np.array([sc.sigma_xy_m * ppm, sc.sigma_xy_m * ppm, sc.sigma_theta])
+        mu = _pose_rows(hypotheses)
+        idx = self.rng.choice(n, size=m, replace=False)
+        new = mu[self.rng.integers(len(mu), size=m)] + self.rng.normal(size=(m, 3)) * sd
+        new[:, 2] = wrap_angle(new[:, 2])
+        self.particles[idx] = new
+        self.log_weights[idx] = logsumexp(self.log_weights) - np.log(n)   # the mean prior weight
+        log_lik[idx] = self.sensor_model.log_likelihood(new, hypotheses, ppm)
+        self.injected = m
+
+    def update(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None) -> None:
+        """Weight by the sensor model, normalise, resample if ESS < ``resample_threshold * N``.
+
+        Nothing happens without hypotheses.
+        """
+        self._check_ready()
+        self.injected = 0
+        if not hypotheses:
+            return
+        log_lik = np.asarray(self.sensor_model.log_likelihood(self.particles, hypotheses, pixels_per_meter),
+                             dtype=float)
+        if self.config.injection > 0:
+            self.lost_count = self.lost_count + 1 if self._lost(log_lik, hypotheses, pixels_per_meter) else 0
+            if self.lost_count >= self.config.lost_updates:
+                self._inject(hypotheses, pixels_per_meter, log_lik)
+                self.lost_count = 0
+        lw = self.log_weights + log_lik
+        total = logsumexp(lw)
+        if not np.isfinite(total):            # every particle impossible: keep the prior weights
+            return
+        self.log_weights = lw - total
+        if self.ess < self.config.resample_threshold * len(self.particles):
+            self.resample()
+
+    def resample(self) -> None:
+        """Low-variance resampling; weights become uniform."""
+        self._check_ready()
+        idx = low_variance_resample(self.weights, self.rng)
+        self.particles = self.particles[idx].copy()
+        self.log_weights = np.full(len(idx), -np.log(len(idx)))
+
+    # -- output
+    def estimate(self) -> Pose2D:
+        """Weighted mean of x and y, circular mean of theta."""
+        w = self.weights
+        return Pose2D(float(w @ self.particles[:, 0]), float(w @ self.particles[:, 1]),
+                      circular_mean(self.particles[:, 2], w))
+
+    def step(self, delta_m: Pose2D, hypotheses: Sequence[PoseHypothesis], scale: ScaleEstimator) -> Pose2D:
+        """Predict with the current scale estimate, update the scale with ``hypotheses``, then weight.
+
+        The scale's ``relative_std`` (capped at 0.5; ``inf`` from a single value) jitters the
+        translation per particle.  Returns :meth:`estimate`.
+        """
+        rel = scale.relative_std
+        rel = 0.0 if rel is None else min(rel, 0.5)
+        self.predict(delta_m, scale.value, rel)
+        scale.update(hypotheses)
+        self.update(hypotheses, scale.value)
+        return self.estimate()
