@@ -45,7 +45,7 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.raycast import virtual_scans
 from fprepro.geometry import Pose2D, Similarity2D
 from fprepro.scan import Scan, scan_image
-from fprepro.stages import Candidate, PoseHypothesis
+from fprepro.stages import Candidate, PoseHypothesis, check_ftg
 
 MIN_IMAGE_SIZE = 32
 
@@ -242,6 +242,7 @@ def add_sift_features(graph: nx.Graph, free: np.ndarray, config: SiftConfig = Si
     regions, :func:`fprepro.localization.retrieval.add_node_embeddings`) also gets ``region_sift``: a list of
     ``(uv, desc, ppu)`` for the virtual scans at those points.
     """
+    check_ftg(graph)
     nodes = list(graph.nodes)
     if not nodes:
         raise FpreproError("the FTG has no nodes to give SIFT features")
