@@ -52,6 +52,104 @@ def add_commands(sub) -> None:
     e.add_argument("--weights", default=None, metavar="PT", help="encoder weights (default data/encoder.pt)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=run_eval_retrieval)
+    _localize_parser(sub)
+
+
+def _localize_parser(sub) -> None:
+    p = sub.add_parser("localize", help="localize on a recorded route: ours, AMCL or Li et al. (paper III-C, Table II)",
+                       description="Record (or load from the cache) a route driven in the cluttered pybullet world, "
+                                   "replay it with one localization method and report ATE / RPE against the truth. "
+                                   "Ours is never told the scale; AMCL and Li et al. get --scale times the true one.")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--scene", help="catalogue scene with a declared route (hm3d_1, hm3d_5, hm3d_9)")
+    where.add_argument("--floorplan", metavar="IMAGE", help=SOURCE_HELP + "; a seeded route is generated")
+    p.add_argument("--meters-per-pixel", dest="sim_scale", type=float, metavar="S",
+                   help="true scale of --floorplan (simulator and evaluator only)")
+    p.add_argument("--method", choices=("ours", "amcl", "li"), default="ours")
+    p.add_argument("--scale", type=float, default=None, metavar="F",
+                   help="AMCL / Li: the map scale handed over, as a multiple of the true one (default 1.0)")
+    p.add_argument("--start", choices=("tracking", "global"), default="tracking")
+    p.add_argument("--seed", type=int, default=0, metavar="K")
+    p.add_argument("--profile", choices=("quick", "full"), default="quick")
+    p.add_argument("--tum", metavar="FILE", help="write the trajectory as TUM (timestamp tx ty tz qx qy qz qw)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_localize)
+    t = sub.add_parser("table2", help="Table II: ATE / RPE of every method on the evaluation scenes (paper IV-B.2)",
+                       description="Replay the recorded evaluation routes with AMCL (s = 1.0, 0.5, 2.0), Li et al. "
+                                   "(s = 0.5, 2.0) and ours; write results/tables/table2_PROFILE.{json,md}.")
+    t.add_argument("--profile", choices=("quick", "full"), default="quick")
+    t.add_argument("--seeds", type=int, default=1, metavar="N")
+    t.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    t.set_defaults(func=run_table2)
+
+
+def _check_localize_args(args) -> None:
+    if args.method == "ours" and args.scale is not None:
+        raise FpreproError("--scale is for AMCL and Li et al.; ours is never told the scale")
+    if args.scale is not None and not args.scale > 0:
+        raise FpreproError(f"--scale must be a positive multiple of the true scale, got {args.scale}")
+    if args.floorplan and args.sim_scale is None:
+        raise FpreproError("--floorplan needs --meters-per-pixel (the world's true scale, for the simulator)")
+    if args.start == "global" and args.method != "ours":
+        raise FpreproError("--start global is for ours; AMCL starts from the (noisy) true pose here")
+
+
+def run_localize(args) -> int:
+    from fprepro.eval.localization import (PROFILE_FRAMES, run_method, scene_route,   # heavy: torch, pybullet
+                                           setup_scene)
+    from fprepro.eval.recording import RouteSpec
+    from fprepro.geometry import check_scale
+    from fprepro.localization.encoder import load_encoder
+    from fprepro.sim.config import load_environment
+    _check_localize_args(args)
+    env = load_environment()
+    if args.scene:
+        spec = scene_route(args.scene, args.profile, args.seed, env)
+    else:
+        spec = _generated_route_spec(args, env, check_scale(args.sim_scale), PROFILE_FRAMES[args.profile])
+    encoder = load_encoder()
+    setup = setup_scene(spec, encoder)
+    ep = run_method(setup, args.method, args.scale if args.scale is not None else 1.0, encoder, args.seed, args.start)
+    out = ep.summary()
+    if args.tum:
+        ep.write_tum(args.tum)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{spec.name}: {args.method}, {out['frames']} frames, {out['route_m']:.1f} m: ATE {out['ate_m']:.3f} m, "
+              f"RPE {out['rpe_m']:.4f} m, final error {out['final_error_m']:.3f} m; scale {out['scale_estimate']} "
+              f"m/px (true {out['scale_true']})")
+    return 0
+
+
+def _generated_route_spec(args, env, scale: float, frames: int):
+    from fprepro.eval.recording import RouteSpec, generated_route, reachable_cells   # heavy: pybullet
+    from fprepro.floorplan.interpreter import interpret
+    from fprepro.sim.simulation import make_simulation
+    plan = open_floorplan(args.floorplan)
+    clutter = env.default_clutter.__class__(**{**env.default_clutter.__dict__, "seed": int(args.seed)})
+    with make_simulation(plan, scale, None, clutter, args.seed, env) as sim:
+        reach = reachable_cells(sim)
+    places = generated_route(interpret(plan).graph, reach, 6, args.seed)
+    return RouteSpec(f"user/{plan.name}", str(Path(args.floorplan).resolve()) if Path(args.floorplan).exists()
+                     else args.floorplan, tuple(places), scale, clutter, args.seed, frames)
+
+
+def run_table2(args) -> int:
+    from fprepro.eval.localization import table2, table2_markdown, write_table2   # heavy: torch, pybullet
+    if args.seeds < 1:
+        raise FpreproError(f"--seeds must be at least 1, got {args.seeds}")
+    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
+    t0 = time.time()
+    table = table2(args.profile, args.seeds, progress=log)
+    table["seconds"] = round(time.time() - t0, 1)
+    paths = write_table2(table)
+    if args.json:
+        print(json.dumps(table))
+    else:
+        print(table2_markdown(table))
+        print(f"written to {paths[0]} and {paths[1]} in {table['seconds']:.0f} s")
+    return 0
 
 
 def run_train(args) -> int:

@@ -62,7 +62,9 @@ class SiftConfig:
     # 0.025 m/px, random heading; 200 pairs, S=128): fits within 0.5 m of the truth have IoU median 0.86,
     # 5th percentile 0.61; wrong fits, and fits against a node > 5 m away, have IoU at most 0.55
     # (95th percentile 0.49).  At 0.6 none of those is accepted and 77 % of all pairs give an accepted
-    # correct pose (0.5: 79 % but wrong ones pass; 0.7: 68 %).
+    # correct pose (0.5: 79 % but wrong ones pass; 0.7: 68 %).  Notebook 05's full profile (200 pairs,
+    # another seed) found 2 of 114 wrong fits accepted (IoU 0.70-0.71: look-alike rooms at another size,
+    # which the scale-normalised IoU cannot tell apart) -- 1.1 % of accepted fits.
     iou_threshold: float = 0.6
     max_iters: int = 2000            # RANSAC iterations at most
     confidence: float = 0.99         # RANSAC confidence

@@ -69,6 +69,7 @@ class SceneSpec:
     ceiling: bool = True
     clutter: ClutterSpec = field(default_factory=ClutterSpec)
     start_poses: tuple[Pose2D, ...] = ()   # floorplan pixels, radians
+    route: tuple[tuple[float, float], ...] = ()   # places a localization route visits, floorplan pixels
     evaluation: bool = False
     paper_scene: int | None = None
 
@@ -131,7 +132,7 @@ def _kinds(table: dict) -> tuple[FurnitureKind, ...]:
 
 SCENE_KEYS = {"source", "true_meters_per_pixel", "wall_height", "ceiling", "clutter_seed", "clutter_density",
               "clutter_tall_fraction", "clutter_wall_gap", "clutter_attempts", "start_poses", "evaluation",
-              "paper_scene"}
+              "paper_scene", "route"}
 
 
 def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpec:
@@ -149,9 +150,10 @@ def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpe
                 wall_gap=float(merged.get("clutter_wall_gap", clutter.wall_gap)),
                 attempts=int(merged.get("clutter_attempts", clutter.attempts)))
     poses = tuple(Pose2D(float(p[0]), float(p[1]), float(np.deg2rad(p[2]))) for p in t.get("start_poses", []))
+    route = tuple((float(x), float(y)) for x, y in t.get("route", []))
     return SceneSpec(name, str(t["source"]), check_scale(t["true_meters_per_pixel"]),
                      float(merged.get("wall_height", 2.6)), bool(merged.get("ceiling", True)), c, poses,
-                     bool(t.get("evaluation", False)), t.get("paper_scene"))
+                     route, bool(t.get("evaluation", False)), t.get("paper_scene"))
 
 
 def load_environment(root: Path | str = ENVIRONMENT) -> Environment:

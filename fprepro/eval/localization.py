@@ -1,0 +1,239 @@
+"""Table II (paper IV-B.2): every localization method replays the same recorded runs; ATE and RPE.
+
+Methods, all replaying one :class:`~fprepro.eval.recording.Recording`:
+
+- ``ours`` -- :class:`fprepro.localization.localizer.ScalelessLocalizer` on the outer boundaries and the
+  odometry; never told the scale;
+- ``amcl`` -- AMCL as nav2 runs it (:mod:`fprepro.localization.amcl`) on the raw horizontal slice, its map
+  the floorplan at a resolution of ``s x`` the true metres per pixel, ``s`` handed to it here (the
+  paper's scaled and scaleless perturbations s = 1.0, 0.5, 2.0);
+- ``li`` -- AMCL(s) plus the paper's simulation of Li et al.'s pose correction: an oracle (this module,
+  evaluator side) hands AMCL the true pose when the robot comes within ``LI_RADIUS_M`` of an FTG
+  junction (degree >= 3), once per visit, with ``LI_RESET_STD`` noise (both stated assumptions).
+
+All start from the true initial pose with the same small noise (``START_STD``), converted into each
+method's frame.  Every method reports floorplan pixels; the evaluator converts to metres with the true
+scale.  ATE = RMSE of the position error, no alignment (the floorplan frame is the reference); RPE =
+RMSE of the translation part of ``(Q_i^-1 Q_i+1)^-1 (P_i^-1 P_i+1)`` with one frame (0.1 s) between
+i and i+1 (evo's definition, :mod:`fprepro.eval.trajectory`).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.io import Floorplan
+from fprepro.floorplan.sources import open_floorplan
+from fprepro.geometry import Pose2D
+from fprepro.eval.recording import Recording, RouteSpec, record_route
+from fprepro.eval.trajectory import ate_rmse, rpe_rmse, write_tum
+from fprepro.localization.amcl import Amcl, AmclConfig
+from fprepro.localization.encoder import load_encoder
+from fprepro.localization.localizer import LocalizerConfig, PreparedFloorplan, ScalelessLocalizer
+from fprepro.paths import DATA, REPO, results_dir
+from fprepro.sim.config import Environment, load_environment
+from fprepro.stages import SceneEncoder
+
+START_STD = (0.10, 0.10, 0.05)        # m, m, rad: the same initial-pose noise for every method
+LI_RADIUS_M = 0.5                     # Li et al.: correction within this distance of an FTG junction (assumption)
+LI_RESET_STD = (0.05, 0.05, 0.02)     # m, m, rad: noise of the handed-over pose (assumption)
+PROFILE_FRAMES = {"quick": 250, "full": 3000}
+TABLE2_ROWS = (("AMCL (s=1.0)", "amcl", 1.0), ("AMCL (s=0.5)", "amcl", 0.5), ("Li et al. (s=0.5)", "li", 0.5),
+               ("AMCL (s=2.0)", "amcl", 2.0), ("Li et al. (s=2.0)", "li", 2.0), ("Ours", "ours", None))
+
+
+@dataclass
+class Episode:
+    """One method on one recording: its trajectory (floorplan pixels) and the evaluator's metrics."""
+
+    method: str
+    scale_given: float | None
+    estimates_px: np.ndarray               # (n, 3)
+    scale_track: np.ndarray                # (n,) the method's metres-per-pixel (ours: estimate; AMCL: given)
+    rec: Recording
+    extra: dict = field(default_factory=dict)
+
+    def estimates_m(self) -> np.ndarray:
+        out = self.estimates_px.copy()
+        out[:, :2] *= self.rec.truth.meters_per_pixel
+        return out
+
+    def summary(self) -> dict:
+        est, truth = self.estimates_m(), self.rec.truth.poses_m
+        err = np.hypot(*(est[:, :2] - truth[:, :2]).T)
+        final_scale = self.scale_track[-1]
+        return {"method": self.method, "frames": int(len(est)), "route_m": round(self.rec.route_m, 3),
+                "ate_m": round(ate_rmse(est, truth), 4), "rpe_m": round(rpe_rmse(est, truth), 4),
+                "final_error_m": round(float(err[-1]), 4),
+                "scale_estimate": None if not np.isfinite(final_scale) else round(float(final_scale), 6),
+                "scale_true": self.rec.truth.meters_per_pixel, **self.extra}
+
+    def write_tum(self, path) -> None:
+        write_tum(path, self.rec.robot.stamps, self.estimates_m())
+
+
+def start_pose_m(rec: Recording, seed: int) -> Pose2D:
+    """The true pose of the first frame with the shared initial noise (world metres)."""
+    rng = np.random.default_rng([seed, 7])
+    x, y, th = rec.truth.poses_m[0] + rng.normal(0.0, 1.0, 3) * np.array(START_STD)
+    return Pose2D(float(x), float(y), float(th))
+
+
+def replay_ours(rec: Recording, prepared: PreparedFloorplan, encoder: SceneEncoder, seed: int = 0,
+                start: str = "tracking") -> Episode:
+    """The paper's method on a recording (``start``: ``tracking`` from the noisy true pose, or ``global``)."""
+    loc = ScalelessLocalizer(prepared, encoder, np.random.default_rng(seed))
+    if start == "global":
+        loc.start_global()
+    else:
+        p = start_pose_m(rec, seed)
+        s = rec.truth.meters_per_pixel              # the evaluator converts the start into the floorplan frame
+        loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
+    poses, scales, accepted = [], [], 0
+    for i in range(len(rec.robot)):
+        inc = rec.robot.increment(i) if i else rec.robot.increment(i).__class__(Pose2D(0.0, 0.0, 0.0))
+        out = loc.step(rec.robot.outer_scan(i), inc)
+        poses.append(out.pose.as_array())
+        scales.append(np.nan if out.estimated_m_per_px is None else out.estimated_m_per_px)
+        accepted += bool(out.hypotheses)
+    return Episode("ours", None, np.array(poses), np.array(scales), rec,
+                   {"frames_with_fit": accepted, "scale_rel_std": loc.scale.relative_std})
+
+
+def junctions_px(prepared: PreparedFloorplan) -> np.ndarray:
+    g = prepared.graph
+    return np.array([[g.nodes[n]["x"], g.nodes[n]["y"]] for n in g.nodes if g.degree(n) >= 3]).reshape(-1, 2)
+
+
+def replay_amcl(rec: Recording, plan: Floorplan, s: float, seed: int = 0, li_junctions_px: np.ndarray | None = None,
+                config: AmclConfig = AmclConfig()) -> Episode:
+    """AMCL(s) on a recording; with ``li_junctions_px``, Li et al.'s oracle corrections at those junctions."""
+    if not s > 0:
+        raise FpreproError(f"the scale handed to AMCL must be positive, got {s}")
+    true_mpp = rec.truth.meters_per_pixel
+    res = s * true_mpp                              # the map resolution AMCL is told (the harness hands it over)
+    amcl = Amcl(plan.free, res, config, np.random.default_rng(seed))
+    p = start_pose_m(rec, seed)
+    amcl.init_pose(Pose2D(p.x * s, p.y * s, p.theta))   # world metres -> AMCL's map frame (metres at resolution res)
+    rng = np.random.default_rng([seed, 11])
+    inside, resets, poses = np.zeros(len(li_junctions_px) if li_junctions_px is not None else 0, bool), 0, []
+    for i in range(len(rec.robot)):
+        d = rec.robot.odometry[i] if i else np.zeros(3)
+        amcl.update(Pose2D(*map(float, d)), rec.robot.slice_scan(i))
+        if li_junctions_px is not None and len(li_junctions_px):
+            true = rec.truth.poses_m[i]
+            near = np.hypot(*(li_junctions_px * true_mpp - true[:2]).T) <= LI_RADIUS_M
+            if (near & ~inside).any():                # entered a junction's disc: one correction per visit
+                noisy = true + rng.normal(0.0, 1.0, 3) * np.array(LI_RESET_STD)
+                amcl.init_pose(Pose2D(noisy[0] * s, noisy[1] * s, noisy[2]), std=LI_RESET_STD)
+                resets += 1
+            inside = near
+        e = amcl.estimate()
+        poses.append((e.x / res, e.y / res, e.theta))
+    method = "amcl" if li_junctions_px is None else "li"
+    extra = {"scale_given": s} if li_junctions_px is None else {"scale_given": s, "corrections": resets}
+    return Episode(method, s, np.array(poses), np.full(len(poses), res), rec, extra)
+
+
+def scene_route(name: str, profile: str = "quick", seed: int = 0, env: Environment | None = None,
+                odometry_scale: float = 1.0) -> RouteSpec:
+    """The declared localization route of a catalogue scene (its prefix in the quick profile)."""
+    env = env or load_environment()
+    sc = env.scene(name)
+    if len(sc.route) < 2:
+        raise FpreproError(f"scene {name} declares no localization route (route = [[x, y], ...] in scenes.toml)")
+    return RouteSpec(name, sc.source, sc.route, sc.true_meters_per_pixel, sc.clutter, seed,
+                     PROFILE_FRAMES[profile], sc.wall_height, odometry_scale)
+
+
+@dataclass
+class SceneSetup:
+    """A scene's recording and its prepared floorplan (shared by every method)."""
+
+    rec: Recording
+    plan: Floorplan
+    prepared: PreparedFloorplan
+
+
+def setup_scene(spec: RouteSpec, encoder: SceneEncoder, config: LocalizerConfig = LocalizerConfig()) -> SceneSetup:
+    plan = open_floorplan(spec.source, base=REPO)
+    return SceneSetup(record_route(spec), plan, PreparedFloorplan.build(plan, encoder, config))
+
+
+def run_method(setup: SceneSetup, method: str, scale: float | None, encoder: SceneEncoder, seed: int = 0,
+               start: str = "tracking") -> Episode:
+    if method == "ours":
+        return replay_ours(setup.rec, setup.prepared, encoder, seed, start)
+    if method in ("amcl", "li"):
+        return replay_amcl(setup.rec, setup.plan, scale, seed, junctions_px(setup.prepared) if method == "li" else None)
+    raise FpreproError(f"unknown method {method!r}; use ours, amcl or li")
+
+
+def paper_table2() -> dict:
+    return json.loads((DATA / "paper_table2.json").read_text())
+
+
+def table2(profile: str = "quick", seeds: int = 1, scenes: tuple[str, ...] | None = None, progress=print) -> dict:
+    """Table II: per row and evaluation scene, ATE and RPE (mean and std over seeds), and the average."""
+    env = load_environment()
+    scenes = tuple(scenes or env.evaluation_scenes)
+    encoder = load_encoder()
+    cells: dict[str, dict[str, list]] = {row: {sc: [] for sc in scenes} for row, _, _ in TABLE2_ROWS}
+    scale_end = {sc: [] for sc in scenes}
+    for seed in range(seeds):
+        for sc in scenes:
+            setup = setup_scene(scene_route(sc, profile, seed, env), encoder)
+            for row, method, s in TABLE2_ROWS:
+                ep = run_method(setup, method, s, encoder, seed)
+                cells[row][sc].append(ep.summary())
+                if method == "ours":
+                    scale_end[sc].append(ep.summary()["scale_estimate"])
+                progress(f"seed {seed} {sc} {row}: ATE {cells[row][sc][-1]['ate_m']:.3f} m, "
+                         f"RPE {cells[row][sc][-1]['rpe_m']:.4f} m ({len(setup.rec.robot)} frames)")
+    table = {"profile": profile, "seeds": seeds, "scenes": list(scenes), "rows": {},
+             "note": "ATE: RMSE of position error, no alignment; RPE: translation RMSE over one frame (0.1 s), "
+                     "evo's definition; metres"}
+    for row, _, _ in TABLE2_ROWS:
+        r = {}
+        for sc in scenes:
+            ate = [c["ate_m"] for c in cells[row][sc]]
+            rpe = [c["rpe_m"] for c in cells[row][sc]]
+            r[sc] = {"ate_m": float(np.mean(ate)), "rpe_m": float(np.mean(rpe)),
+                     "ate_std": float(np.std(ate)), "rpe_std": float(np.std(rpe)),
+                     "frames": cells[row][sc][0]["frames"], "route_m": cells[row][sc][0]["route_m"]}
+        r["average"] = {"ate_m": float(np.mean([r[sc]["ate_m"] for sc in scenes])),
+                        "rpe_m": float(np.mean([r[sc]["rpe_m"] for sc in scenes]))}
+        table["rows"][row] = r
+    table["scale_end"] = {sc: {"estimate": v, "true": env.scene(sc).true_meters_per_pixel} for sc, v in scale_end.items()}
+    return table
+
+
+def table2_markdown(table: dict) -> str:
+    paper = paper_table2()
+    scenes = table["scenes"]
+    head = "| method | " + " | ".join(f"{sc} ATE | {sc} RPE" for sc in scenes) + " | avg ATE | avg RPE |"
+    lines = [head, "|---" * (2 * len(scenes) + 3) + "|"]
+    for row, cols in table["rows"].items():
+        cells = []
+        for sc in scenes + ["average"]:
+            p = paper["rows"].get(row, {}).get(paper["scene_map"].get(sc, sc), {})
+            for k in ("ate_m", "rpe_m"):
+                ours = cols[sc][k]
+                ref = p.get(k)
+                cells.append(f"{ours:.3f}" + (f" ({ref:.3f})" if ref is not None else ""))
+        lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Kit's value (paper's value in brackets). Profile {table['profile']}, {table['seeds']} seed(s). "
+                 + table["note"] + ".")
+    return "\n".join(lines)
+
+
+def write_table2(table: dict) -> tuple:
+    out = results_dir("tables")
+    j, m = out / f"table2_{table['profile']}.json", out / f"table2_{table['profile']}.md"
+    j.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
+    m.write_text(table2_markdown(table) + "\n")
+    return j, m

@@ -1,0 +1,228 @@
+"""Recorded runs, the kit's "bag" (paper IV-B.2): a route driven once, replayed by every localization method.
+
+A route (floorplan pixels, declared per evaluation scene in ``environment/scenes.toml`` as ``route``,
+or generated through far-apart FTG nodes for any other plan) is driven once per (scene, route, seed)
+by the simulator's scripted driver in the cluttered world, one LiDAR frame per 0.1 s.  Two streams
+are stored apart:
+
+- :class:`RobotStream` -- what the robot side may read: per frame the outer boundary (III-B.2), the
+  raw horizontal slice as a 2-D laser scan (metres, sensor frame, 360 beams), the noisy odometry
+  increment (metres, radians, in the previous odometry pose's frame) and the time stamp;
+- :class:`TruthStream` -- the evaluator's: true poses (world metres) and the true metres per pixel.
+
+Every method replays the same frames, so Table II compares methods on identical data, and a method
+reruns in seconds.  Recordings are cached under ``FPREPRO_CACHE/recordings`` by a key of the config
+and the version of the code that produced them (:func:`fprepro.paths.code_version`).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+
+import networkx as nx
+import numpy as np
+from scipy import ndimage
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.io import Floorplan
+from fprepro.floorplan.sources import open_floorplan
+from fprepro.geometry import Pose2D, meters_to_pixels, pixels_to_meters
+from fprepro.perception import boundary as boundary_module
+from fprepro.perception.boundary import outer_boundary, raw_slice
+from fprepro.paths import REPO, cache_dir, code_version, config_hash
+from fprepro.scan import Scan
+from fprepro.sensors import OdometryIncrement
+from fprepro.sim import driver, lidar, robot, simulation, world
+from fprepro.sim.config import ClutterSpec, Environment, load_environment
+from fprepro.sim.driver import pure_pursuit, route
+from fprepro.sim.simulation import make_simulation
+from fprepro.sim.world import configuration_space
+
+DRIVER_LOOKAHEAD_M = 0.35      # the scripted driver's pure-pursuit lookahead (corners of 1 m doors)
+RECORDING_SOURCES = (boundary_module, driver, lidar, robot, simulation, world)
+
+
+@dataclass(frozen=True)
+class RouteSpec:
+    """What is driven: a plan at a true scale, its clutter, the route's places (pixels), frames, seed."""
+
+    name: str
+    source: str                          # the floorplan (fprepro.floorplan.sources.open_floorplan)
+    places_px: tuple[tuple[float, float], ...]
+    meters_per_pixel: float
+    clutter: ClutterSpec
+    seed: int = 0
+    max_frames: int = 800
+    wall_height: float = 2.6
+    odometry_scale: float = 1.0          # multiplies alpha1..alpha4 (the office stand-in uses 3)
+
+
+@dataclass
+class RobotStream:
+    """Per frame, robot side: outer boundary and raw slice (metres, sensor frame), odometry increment, stamp."""
+
+    stamps: np.ndarray          # (n,) s
+    outer: np.ndarray           # (n, beams) m
+    outer_hit: np.ndarray       # (n, beams) bool
+    slice: np.ndarray           # (n, beams) m
+    slice_hit: np.ndarray       # (n, beams) bool
+    odometry: np.ndarray        # (n, 3) dx, dy (m), dtheta (rad) in the previous odometry frame
+    max_range: float
+
+    def __len__(self) -> int:
+        return int(self.stamps.size)
+
+    def outer_scan(self, i: int) -> Scan:
+        return Scan(self.outer[i].astype(np.float64), self.max_range, "m", 0.0, self.outer_hit[i])
+
+    def slice_scan(self, i: int) -> Scan:
+        return Scan(self.slice[i].astype(np.float64), self.max_range, "m", 0.0, self.slice_hit[i])
+
+    def increment(self, i: int) -> OdometryIncrement:
+        return OdometryIncrement(Pose2D(*map(float, self.odometry[i])))
+
+
+@dataclass
+class TruthStream:
+    """Evaluator side: true poses ``(n, 3)`` in world metres and radians, and the true metres per pixel."""
+
+    poses_m: np.ndarray
+    meters_per_pixel: float
+
+    def poses_px(self) -> np.ndarray:
+        out = self.poses_m.copy()
+        out[:, :2] = meters_to_pixels(out[:, :2], self.meters_per_pixel)
+        return out
+
+
+@dataclass
+class Recording:
+    spec: RouteSpec
+    robot: RobotStream
+    truth: TruthStream
+    key: str
+
+    @property
+    def route_m(self) -> float:
+        """Length of the driven path (true, metres)."""
+        return float(np.hypot(*np.diff(self.truth.poses_m[:, :2], axis=0).T).sum())
+
+
+def recording_key(spec: RouteSpec, env: Environment) -> str:
+    return config_hash({"kind": "recording-v1", "spec": asdict(spec), "robot": asdict(env.robot),
+                        "lidar": asdict(env.lidar), "odometry": asdict(env.odometry),
+                        "perception": asdict(env.perception),
+                        "code": code_version(*RECORDING_SOURCES, record_route)})
+
+
+def drive_path(sim, places_m: np.ndarray, radius: float) -> np.ndarray:
+    """The driver's collision-free path (world metres) from the robot through every place in turn."""
+    start = np.array([sim.robot.pose.x, sim.robot.pose.y])
+    legs = [route(sim.world, tuple(a), tuple(b), radius) for a, b in zip(np.vstack([start, places_m[:-1]]), places_m)]
+    return np.vstack(legs)
+
+
+def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = True) -> Recording:
+    """Drive ``spec`` once (or load it from the cache) and return both streams."""
+    env = env or load_environment()
+    key = recording_key(spec, env)
+    path = cache_dir("recordings") / f"{spec.name.replace('/', '_')}-{key}.npz"
+    if cache and path.exists():
+        return _load(path, spec, key)
+    if len(spec.places_px) < 2:
+        raise FpreproError(f"{spec.name}: a route needs at least two places")
+    noise = env.odometry
+    if spec.odometry_scale != 1.0:
+        noise = type(noise)(*(spec.odometry_scale * a for a in asdict(noise).values()))
+    env = Environment(env.robot, env.lidar, noise, env.perception, env.scenes, env.default_clutter)
+    places = np.asarray(spec.places_px, float)
+    first, second = places[0], places[1]
+    heading = float(np.arctan2(second[1] - first[1], second[0] - first[0]))
+    rows = {k: [] for k in ("stamps", "outer", "outer_hit", "slice", "slice_hit", "odometry", "truth")}
+    p = env.perception
+    with make_simulation(_plan(spec), spec.meters_per_pixel, Pose2D(*first, heading), spec.clutter, spec.seed, env,
+                         spec.wall_height) as sim:
+        waypoints = drive_path(sim, pixels_to_meters(places[1:], spec.meters_per_pixel), env.robot.radius)
+        sim.observe()                                   # frame 0 resets the odometry; it is not recorded
+        blocked = False
+        for _ in range(spec.max_frames):
+            v, w, done = pure_pursuit(sim.robot.pose, waypoints, lookahead=DRIVER_LOOKAHEAD_M)
+            if done:
+                break
+            # a driver that touched something turns on the spot towards its path before going on
+            blocked = sim.command(0.0 if blocked else v, w).collided
+            obs = sim.observe()
+            ob = outer_boundary(obs.cloud, p.beams, p.boundary_min_height, p.boundary_max_height)
+            rs = raw_slice(obs.cloud, p.beams, p.slice_max_elevation_deg)
+            d = obs.odometry.delta
+            for k, val in (("stamps", obs.stamp), ("outer", ob.ranges), ("outer_hit", ob.hit), ("slice", rs.ranges),
+                           ("slice_hit", rs.hit), ("odometry", (d.x, d.y, d.theta)), ("truth", sim.robot.pose.as_array())):
+                rows[k].append(val)
+        max_range = float(env.lidar.max_range)
+    if len(rows["stamps"]) < 2:
+        raise FpreproError(f"{spec.name}: the route gave fewer than two frames")
+    rec = Recording(spec, RobotStream(np.array(rows["stamps"]), np.array(rows["outer"], np.float32),
+                                      np.array(rows["outer_hit"]), np.array(rows["slice"], np.float32),
+                                      np.array(rows["slice_hit"]), np.array(rows["odometry"]), max_range),
+                    TruthStream(np.array(rows["truth"]), spec.meters_per_pixel), key)
+    if cache:
+        _save(path, rec)
+    return rec
+
+
+def _plan(spec: RouteSpec) -> Floorplan:
+    return open_floorplan(spec.source, base=REPO)
+
+
+def _save(path, rec: Recording) -> None:
+    r, t = rec.robot, rec.truth
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, stamps=r.stamps, outer=r.outer, outer_hit=r.outer_hit, slice=r.slice,
+                        slice_hit=r.slice_hit, odometry=r.odometry, max_range=r.max_range,
+                        truth=t.poses_m, meters_per_pixel=t.meters_per_pixel)
+    tmp.replace(path)
+
+
+def _load(path, spec: RouteSpec, key: str) -> Recording:
+    z = np.load(path)
+    robot_stream = RobotStream(z["stamps"], z["outer"], z["outer_hit"], z["slice"], z["slice_hit"], z["odometry"],
+                               float(z["max_range"]))
+    return Recording(spec, robot_stream, TruthStream(z["truth"], float(z["meters_per_pixel"])), key)
+
+
+def reachable_cells(sim, margin: float = 0.1) -> np.ndarray:
+    """Floorplan cells (pixels) where the robot fits with ``margin`` to spare, in the largest connected part
+    of the cluttered free space (simulator truth: the route generator may use it, the robot may not)."""
+    s = sim.world.meters_per_pixel
+    cs = configuration_space(sim.world.free_with_clutter(), (sim.robot.spec.radius + margin) / s)
+    labels, k = ndimage.label(cs)
+    if k == 0:
+        raise FpreproError(f"{sim.world.plan.name}: no route possible, no free space fits the robot")
+    return labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+
+
+def generated_route(graph: nx.Graph, reachable: np.ndarray, places: int = 6, seed: int = 0) -> list[tuple[float, float]]:
+    """A seeded route through ``places`` far-apart FTG nodes that the robot can reach (``reachable`` cells),
+    chosen by farthest-point sampling from a random node and visited in nearest-neighbour order; pixels."""
+    nodes = [n for n in graph.nodes if reachable[int(graph.nodes[n]["y"]), int(graph.nodes[n]["x"])]]
+    if len(nodes) < 2:
+        raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive")
+    xy = np.array([[graph.nodes[n]["x"], graph.nodes[n]["y"]] for n in nodes])
+    rng = np.random.default_rng(seed)
+    chosen = [int(rng.integers(len(nodes)))]
+    d = np.hypot(*(xy - xy[chosen[0]]).T)
+    for _ in range(min(places, len(nodes)) - 1):
+        i = int(np.argmax(d))
+        chosen.append(i)
+        d = np.minimum(d, np.hypot(*(xy - xy[i]).T))
+    order, left = [chosen[0]], set(chosen[1:])
+    while left:
+        last = xy[order[-1]]
+        nxt = min(left, key=lambda i: np.hypot(*(xy[i] - last)))
+        order.append(nxt)
+        left.remove(nxt)
+    return [tuple(map(float, xy[i])) for i in order]
+
+
+def json_summary(rec: Recording) -> str:
+    return json.dumps({"name": rec.spec.name, "frames": len(rec.robot), "route_m": rec.route_m, "key": rec.key})

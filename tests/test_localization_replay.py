@@ -1,0 +1,65 @@
+"""Recorded runs and their replay (paper IV-B.2): identical data for every method, deterministic replays."""
+import json
+
+import numpy as np
+import pytest
+
+from fprepro.eval.localization import Episode, replay_amcl, replay_ours, run_method, setup_scene
+from fprepro.eval.recording import RouteSpec, record_route
+from fprepro.floorplan.generator import generated_plans
+from fprepro.localization.encoder import load_encoder
+from fprepro.localization.localizer import LocalizerConfig
+from fprepro.sim.config import load_environment
+from helpers import run_cli
+
+
+@pytest.fixture(scope="module")
+def setup():
+    env = load_environment()
+    scene = env.scene("gen_1")
+    spec = RouteSpec("test/gen_1", scene.source, ((42.0, 154.0), (160.0, 116.0), (332.0, 110.0)),
+                     scene.true_meters_per_pixel, scene.clutter, seed=3, max_frames=60)
+    return setup_scene(spec, load_encoder(), LocalizerConfig(region_samples=4))
+
+
+def test_a_recording_is_cached_and_keeps_truth_apart(setup):
+    rec = setup.rec
+    again = record_route(rec.spec)
+    assert again.key == rec.key and np.array_equal(again.robot.outer, rec.robot.outer)
+    assert len(rec.robot) == 60 and rec.truth.poses_m.shape == (60, 3)
+    assert not hasattr(rec.robot, "poses_m") and not hasattr(rec.robot, "meters_per_pixel")
+    assert rec.route_m > 1.0
+
+
+def test_replaying_twice_gives_identical_trajectories(setup):
+    enc = load_encoder()
+    a = run_method(setup, "ours", None, enc, seed=5)
+    b = run_method(setup, "ours", None, enc, seed=5)
+    assert np.array_equal(a.estimates_px, b.estimates_px)
+    c = run_method(setup, "amcl", 1.0, enc, seed=5)
+    d = run_method(setup, "amcl", 1.0, enc, seed=5)
+    assert np.array_equal(c.estimates_px, d.estimates_px)
+
+
+def test_ours_tracks_and_estimates_the_scale_it_was_never_told():
+    p = run_cli("localize", "--scene", "hm3d_9", "--method", "ours", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout.strip().splitlines()[-1])
+    assert s["ate_m"] < 0.3, s                     # quick-profile prefix of the declared hm3d_9 route
+    assert abs(s["scale_estimate"] / s["scale_true"] - 1) < 0.05, s
+
+
+def test_localize_cli_contract(tmp_path):
+    p = run_cli("localize", "--scene", "hm3d_9", "--method", "amcl", "--scale", "0.5", "--json",
+                "--tum", tmp_path / "t.tum")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    for key in ("method", "frames", "route_m", "ate_m", "rpe_m", "final_error_m", "scale_estimate", "scale_true"):
+        assert key in out
+    assert out["method"] == "amcl" and abs(out["scale_estimate"] - 0.5 * out["scale_true"]) < 1e-9
+    lines = [x for x in (tmp_path / "t.tum").read_text().splitlines() if not x.startswith("#")]
+    assert len(lines) == out["frames"] and len(lines[0].split()) == 8
+    for bad in (["--scene", "nope"], ["--scene", "hm3d_9", "--scale", "2"], ["--scene", "hm3d_9", "--method", "amcl",
+                "--scale", "-1"], ["--floorplan", "hm3d_9"]):
+        p = run_cli("localize", *bad)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, (bad, p.stderr)
