@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import re
 import shutil
-from pathlib import Path
 
 import pytest
 
-from fprepro.architecture import (PACKAGE, ground_truth_violations, import_graph, import_violations,
-                                  unexplained_nested_imports)
+from fprepro.architecture import PACKAGE, ground_truth_violations, import_violations, unexplained_nested_imports
 from fprepro.pipeline import PIPELINE, built_stages
 
 ROOT = PACKAGE.parent

@@ -4,9 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from fprepro.eval.localization import Episode, replay_amcl, replay_ours, run_method, setup_scene
+from fprepro.eval.localization import run_method, setup_scene
 from fprepro.eval.recording import RouteSpec, record_route
-from fprepro.floorplan.generator import generated_plans
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import LocalizerConfig
 from fprepro.sim.config import load_environment

@@ -10,7 +10,7 @@ from helpers import run_cli
 from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.interpreter import interpret
 from fprepro.geometry import Pose2D
-from fprepro.localization.dataset import DatasetConfig, corrupt_ranges, pairwise_iou, plan_scans
+from fprepro.localization.dataset import DatasetConfig, corrupt_ranges, plan_scans
 from fprepro.eval.retrieval import topk_hits
 from fprepro.localization.encoder import CARD, WEIGHTS, load_encoder
 from fprepro.localization.retrieval import NodeIndex, add_node_embeddings, retrieve

@@ -94,8 +94,7 @@ def replay_ours(rec: Recording, prepared: PreparedFloorplan, encoder: SceneEncod
         loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
     poses, scales, accepted = [], [], 0
     for i in range(len(rec.robot)):
-        inc = rec.robot.increment(i) if i else rec.robot.increment(i).__class__(Pose2D(0.0, 0.0, 0.0))
-        out = loc.step(rec.robot.outer_scan(i), inc)
+        out = loc.step(rec.robot.outer_scan(i), rec.robot.increment(i))
         poses.append(out.pose.as_array())
         scales.append(np.nan if out.estimated_m_per_px is None else out.estimated_m_per_px)
         accepted += bool(out.hypotheses)
@@ -121,8 +120,7 @@ def replay_amcl(rec: Recording, plan: Floorplan, s: float, seed: int = 0, li_jun
     rng = np.random.default_rng([seed, 11])
     inside, resets, poses = np.zeros(len(li_junctions_px) if li_junctions_px is not None else 0, bool), 0, []
     for i in range(len(rec.robot)):
-        d = rec.robot.odometry[i] if i else np.zeros(3)
-        amcl.update(Pose2D(*map(float, d)), rec.robot.slice_scan(i))
+        amcl.update(rec.robot.increment(i).delta, rec.robot.slice_scan(i))
         if li_junctions_px is not None and len(li_junctions_px):
             true = rec.truth.poses_m[i]
             near = np.hypot(*(li_junctions_px * true_mpp - true[:2]).T) <= LI_RADIUS_M

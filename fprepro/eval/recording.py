@@ -16,8 +16,7 @@ and the version of the code that produced them (:func:`fprepro.paths.code_versio
 """
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import networkx as nx
 import numpy as np
@@ -26,7 +25,7 @@ from scipy import ndimage
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
 from fprepro.floorplan.sources import open_floorplan
-from fprepro.geometry import Pose2D, meters_to_pixels, pixels_to_meters
+from fprepro.geometry import Pose2D, pixels_to_meters
 from fprepro.perception import boundary as boundary_module
 from fprepro.perception.boundary import outer_boundary, raw_slice
 from fprepro.paths import REPO, cache_dir, code_version, config_hash
@@ -79,7 +78,8 @@ class RobotStream:
         return Scan(self.slice[i].astype(np.float64), self.max_range, "m", 0.0, self.slice_hit[i])
 
     def increment(self, i: int) -> OdometryIncrement:
-        return OdometryIncrement(Pose2D(*map(float, self.odometry[i])))
+        """Odometry into frame ``i``; frame 0's is zero (every method starts at frame 0's pose)."""
+        return OdometryIncrement(Pose2D(*map(float, self.odometry[i])) if i else Pose2D(0.0, 0.0, 0.0))
 
 
 @dataclass
@@ -88,11 +88,6 @@ class TruthStream:
 
     poses_m: np.ndarray
     meters_per_pixel: float
-
-    def poses_px(self) -> np.ndarray:
-        out = self.poses_m.copy()
-        out[:, :2] = meters_to_pixels(out[:, :2], self.meters_per_pixel)
-        return out
 
 
 @dataclass
@@ -131,10 +126,8 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
         return _load(path, spec, key)
     if len(spec.places_px) < 2:
         raise FpreproError(f"{spec.name}: a route needs at least two places")
-    noise = env.odometry
     if spec.odometry_scale != 1.0:
-        noise = type(noise)(*(spec.odometry_scale * a for a in asdict(noise).values()))
-    env = Environment(env.robot, env.lidar, noise, env.perception, env.scenes, env.default_clutter)
+        env = replace(env, odometry=type(env.odometry)(*(spec.odometry_scale * a for a in asdict(env.odometry).values())))
     places = np.asarray(spec.places_px, float)
     first, second = places[0], places[1]
     heading = float(np.arctan2(second[1] - first[1], second[0] - first[0]))
@@ -223,6 +216,3 @@ def generated_route(graph: nx.Graph, reachable: np.ndarray, places: int = 6, see
         left.remove(nxt)
     return [tuple(map(float, xy[i])) for i in order]
 
-
-def json_summary(rec: Recording) -> str:
-    return json.dumps({"name": rec.spec.name, "frames": len(rec.robot), "route_m": rec.route_m, "key": rec.key})

@@ -1,7 +1,6 @@
 """Floorplan Interpreter: GVD+FTG and all-node scans against scipy EDT and skimage skeletonize."""
 from __future__ import annotations
 
-import numpy as np
 from scipy import ndimage
 from skimage.morphology import skeletonize
 

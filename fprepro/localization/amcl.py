@@ -285,8 +285,8 @@ def likelihood_field_weights(particles: np.ndarray, scan: Scan, field: Likelihoo
 
 def _check_metres(scan: Scan) -> None:
     if scan.unit != "m":
-        raise FpreproError(f"AMCL needs a scan in metres, got unit {scan.unit!r}; "
-                           "convert it with scan.scaled(metres_per_pixel, 'm')")
+        raise FpreproError(f"AMCL needs the robot's laser scan in metres, got unit {scan.unit!r}; "
+                           "pass the raw slice of the LiDAR, not a floorplan virtual scan")
 
 
 # ---------------------------------------------------------------------------- KLD sampling and clusters

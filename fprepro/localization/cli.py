@@ -97,7 +97,6 @@ def _check_localize_args(args) -> None:
 def run_localize(args) -> int:
     from fprepro.eval.localization import (PROFILE_FRAMES, run_method, scene_route,   # heavy: torch, pybullet
                                            setup_scene)
-    from fprepro.eval.recording import RouteSpec
     from fprepro.geometry import check_scale
     from fprepro.localization.encoder import load_encoder
     from fprepro.sim.config import load_environment

@@ -67,21 +67,6 @@ class PreparedFloorplan:
         add_sift_features(it.graph, plan.free, config.sift)
         return cls(plan, it, NodeIndex.from_graph(it.graph), config)
 
-    def top_references(self, query: np.ndarray, k: int) -> list[tuple]:
-        """``(node, score, reference)`` of the top ``k`` nodes; ``reference``: the best-scoring row
-        of the node (None: the node's own scan, r: its region reference r)."""
-        s = query @ self.index.embeddings.T
-        idx, score = self.index.rank(query[None], k)
-        if self.index.owner is None:
-            return [(self.index.nodes[i], float(c), None) for i, c in zip(idx[0], score[0])]
-        starts = np.flatnonzero(np.r_[True, self.index.owner[1:] != self.index.owner[:-1]])
-        ends = np.r_[starts[1:], len(self.index.owner)]
-        out = []
-        for i, c in zip(idx[0], score[0]):
-            best = int(np.argmax(s[starts[i]:ends[i]]))
-            out.append((self.index.nodes[i], float(c), None if best == 0 else best - 1))
-        return out
-
 
 @dataclass
 class LocalizationStep:
@@ -128,7 +113,7 @@ class ScalelessLocalizer:
         """III-C.1 + III-C.2 on one outer boundary: accepted similarity poses of the top-K nodes."""
         fp = self.floorplan
         query = self.encoder.embed_scans([outer])[0]
-        refs = fp.top_references(query, fp.config.k)
+        refs = fp.index.top_references(query, fp.config.k)
         candidates = node_candidates(fp.graph, fp.plan.free, refs, use_regions=fp.config.region_samples > 0,
                                      config=fp.config.sift)
         return self.estimator.estimate(outer, candidates)

@@ -168,17 +168,33 @@ class NodeIndex:
         return NodeIndex(nodes, xy, np.concatenate(rows).astype(np.float32),
                          owner if len(owner) > len(nodes) else None)
 
+    def _starts(self) -> np.ndarray:
+        return np.flatnonzero(np.r_[True, self.owner[1:] != self.owner[:-1]])
+
     def scores(self, query: np.ndarray) -> np.ndarray:
         """``(n_queries, n_nodes)``: each node's best cosine similarity over its reference rows."""
         s = np.atleast_2d(query) @ self.embeddings.T
+        return s if self.owner is None else np.maximum.reduceat(s, self._starts(), axis=1)
+
+    def top_references(self, query: np.ndarray, k: int) -> list[tuple]:
+        """``(node, score, reference)`` of the top ``k`` nodes for one query: ``reference`` is the node's
+        best-scoring row (None: its own scan ``f_learn``; r: its region reference r)."""
+        raw = np.atleast_2d(query)[:1] @ self.embeddings.T
         if self.owner is None:
-            return s
-        starts = np.flatnonzero(np.r_[True, self.owner[1:] != self.owner[:-1]])
-        return np.maximum.reduceat(s, starts, axis=1)
+            idx, score = self._top(raw, k)
+            return [(self.nodes[i], float(c), None) for i, c in zip(idx[0], score[0])]
+        starts = self._starts()
+        idx, score = self._top(np.maximum.reduceat(raw, starts, axis=1), k)
+        ends = np.r_[starts[1:], raw.shape[1]]
+        best = [int(np.argmax(raw[0, starts[i]:ends[i]])) for i in idx[0]]
+        return [(self.nodes[i], float(c), b - 1 if b else None) for i, c, b in zip(idx[0], score[0], best)]
 
     def rank(self, query: np.ndarray, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Indices (into ``nodes``) and scores of the top ``k`` nodes for each query row."""
-        s = self.scores(query)
+        return self._top(self.scores(query), k)
+
+    @staticmethod
+    def _top(s: np.ndarray, k: int | None) -> tuple[np.ndarray, np.ndarray]:
         k = s.shape[1] if k is None else min(k, s.shape[1])
         part = np.argpartition(-s, k - 1, axis=1)[:, :k] if k < s.shape[1] else np.tile(np.arange(s.shape[1]), (len(s), 1))
         ps = np.take_along_axis(s, part, 1)

@@ -141,7 +141,6 @@ class PairSampler:
         img_p = render(r, cmax, hit, size)
         views_pid = np.concatenate([pid, pid])
         views_idx = np.concatenate([a_idx, p_idx])
-        n = len(views_idx)
         neg = views_pid[:, None] != views_pid[None, :]
         for j in plan_ids:
             sel = np.flatnonzero(views_pid == j)

@@ -118,7 +118,6 @@ def occupied_rectangles(free: np.ndarray) -> np.ndarray:
     r, c0, c1 = r[order], c0[order], c1[order]
     new = np.ones(r.size, bool)
     new[1:] = (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (r[1:] != r[:-1] + 1)
-    g = np.cumsum(new) - 1
     first = np.flatnonzero(new)
     last = np.r_[first[1:], r.size] - 1
     return np.stack([c0[first], r[first], c1[first], r[last] + 1], axis=1).astype(np.float64)
