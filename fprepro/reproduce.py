@@ -11,6 +11,7 @@ import os
 import time
 from pathlib import Path
 
+from fprepro.console import quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.paths import NOTEBOOKS, results_dir
 
@@ -49,8 +50,9 @@ def run_reproduce(args) -> int:
     os.environ["FPREPRO_PROFILE"] = args.profile
     for book in books:
         t = time.perf_counter()
-        pm.execute_notebook(str(book), str(out / book.name), parameters=notebook_parameters(book, args.profile),
-                            cwd=str(book.parent), progress_bar=False, kernel_name="python3")
+        with quiet_fds(stdout=False, stderr=True):     # the kernel's start-up warnings; failures still raise
+            pm.execute_notebook(str(book), str(out / book.name), parameters=notebook_parameters(book, args.profile),
+                                cwd=str(book.parent), progress_bar=False, kernel_name="python3")
         print(f"{book.name}: ok in {time.perf_counter() - t:.0f} s -> {out / book.name}")
     print(f"{len(books)} notebooks executed; figures in {results_dir('figures')}")
     return 0
