@@ -26,6 +26,7 @@ BENCH_MODULES = {
     "interpreter": "fprepro.floorplan.bench",
     "perception": "fprepro.perception.bench",
     "retrieval": "fprepro.localization.bench",
+    "localization": "fprepro.eval.bench",
 }
 
 

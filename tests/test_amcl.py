@@ -125,12 +125,16 @@ def test_likelihood_field_distances_in_a_box_room():
     pts = np.array([[3.05, 2.05],    # cell (row 20, col 30): row 30 is 10 px away -> 1.0 m
                     [3.05, 1.05],    # row 10: row 9 next door -> 0.1 m
                     [1.05, 1.05],    # corner cell (10, 10): 0.1 m
-                    [0.55, 0.55],    # inside the wall -> 0
+                    [0.55, 0.55],    # cell (5, 5) inside the wall mass: the nearest face cell is (9, 9)
                     [-0.1, 1.0],     # off the map -> max
                     [6.0, 1.0],      # col 60 of a 60-wide map: off the map -> max
                     [np.nan, 1.0]])
-    assert np.allclose(field.lookup(pts), [1.0, 0.1, 0.1, 0.0, 2.0, 2.0, 2.0])
+    assert np.allclose(field.lookup(pts), [1.0, 0.1, 0.1, 0.4 * np.sqrt(2.0), 2.0, 2.0, 2.0])
+    filled = LikelihoodField(box_room(), 0.1, max_dist=2.0, obstacles="filled")   # map_server on a black mass
+    assert np.allclose(filled.lookup(pts), [1.0, 0.1, 0.1, 0.0, 2.0, 2.0, 2.0])
     assert field.lookup(pts.reshape(7, 1, 2)).shape == (7, 1)
+    with pytest.raises(FpreproError, match="obstacles"):
+        LikelihoodField(box_room(), 0.1, obstacles="walls")
     assert LikelihoodField(box_room(), 0.1, max_dist=0.5).lookup(pts[:1])[0] == 0.5
 
 

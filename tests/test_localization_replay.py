@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from fprepro.eval.localization import run_method, setup_scene
+from fprepro.eval.localization import frames_to_recover, run_method, setup_scene
 from fprepro.eval.recording import RouteSpec, record_route
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import LocalizerConfig
@@ -44,11 +44,17 @@ def test_ours_tracks_and_estimates_the_scale_it_was_never_told():
     p = run_cli("localize", "--scene", "hm3d_9", "--method", "ours", "--json")
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout.strip().splitlines()[-1])
-    # the scale it was never told, within the issue's 5 %, and the pose at the end of the quick-profile
-    # prefix of the declared hm3d_9 route (ATE itself is not asserted: the filter's mean still jumps
-    # between modes on this route, see the issue notes)
+    # the scale it was never told, within the issue's 5 %, and the pose along the quick-profile prefix of
+    # the declared hm3d_9 route (measured: ATE 0.06 m, 2.6 % scale error; the paper's average ATE is 0.41 m)
     assert abs(s["scale_estimate"] / s["scale_true"] - 1) < 0.05, s
-    assert s["final_error_m"] < 0.5 and s["frames_with_fit"] > 0.5 * s["frames"], s
+    assert s["ate_m"] < 0.4 and s["final_error_m"] < 0.5 and s["frames_with_fit"] > 0.5 * s["frames"], s
+
+
+def test_frames_to_recover_by_hand():
+    err = np.array([0.1, 2.0, 3.0, 0.6, 0.4, 0.3, 0.2])
+    assert frames_to_recover(err, 1) == 3            # frames 1, 2, 3 are off; from frame 4 on below 0.5 m
+    assert frames_to_recover(err, 4) == 0
+    assert frames_to_recover(np.array([0.1, 0.2, 0.9]), 0) is None      # still off at the end: never
 
 
 def test_localize_cli_contract(tmp_path):
@@ -62,6 +68,7 @@ def test_localize_cli_contract(tmp_path):
     lines = [x for x in (tmp_path / "t.tum").read_text().splitlines() if not x.startswith("#")]
     assert len(lines) == out["frames"] and len(lines[0].split()) == 8
     for bad in (["--scene", "nope"], ["--scene", "hm3d_9", "--scale", "2"], ["--scene", "hm3d_9", "--method", "amcl",
-                "--scale", "-1"], ["--floorplan", "hm3d_9"]):
+                "--scale", "-1"], ["--floorplan", "hm3d_9"], ["--scene", "hm3d_9", "--kidnap-at", "-1"],
+                ["--scene", "hm3d_9", "--recovery-alphas", "0.001", "0.1"]):
         p = run_cli("localize", *bad)
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, (bad, p.stderr)

@@ -178,6 +178,38 @@ def test_kidnap_recovery_needs_injection(injection):
         assert min(errs[-20:]) > 3.0 * PPM
 
 
+def test_outlier_floor_by_hand_and_the_papers_model_without_it():
+    sigma = GaussianMixtureSensorModel().sigma(PPM)                   # 12 px, 12 px, 0.15 rad
+    mu = Pose2D(100.0, 100.0, 0.0)
+    near, far = np.array([[100.0 + sigma[0], 100.0, 0.0]]), np.array([[1000.0, 100.0, 0.0]])
+    log_norm = -0.5 * (3 * np.log(2 * np.pi) + np.sum(np.log(sigma ** 2)))
+    kit = GaussianMixtureSensorModel(SensorConfig(outlier_sigmas=3.0))
+    paper = GaussianMixtureSensorModel(SensorConfig.paper())
+    assert kit.log_likelihood(near, [hyp(mu)], PPM)[0] == pytest.approx(log_norm - 0.5)       # inside: the paper's
+    assert kit.log_likelihood(far, [hyp(mu)], PPM)[0] == pytest.approx(log_norm - 4.5)        # floor: 3 sigma away
+    assert paper.log_likelihood(far, [hyp(mu)], PPM)[0] == pytest.approx(log_norm - 0.5 * (900 / sigma[0]) ** 2)
+
+
+def test_scattered_wrong_fits_do_not_reset_but_agreeing_ones_do():
+    def filt():
+        pf = ParticleFilter(FilterConfig(particles=400, alpha1=0, alpha2=0, alpha3=0, alpha4=0),
+                            rng=np.random.default_rng(3))
+        pf.init_tracking(Pose2D(100.0, 100.0, 0.0), PPM)
+        return pf
+    pf = filt()
+    for far in ((600.0, 100.0), (100.0, 700.0), (900.0, 900.0), (300.0, 800.0)):   # wrong, never twice alike
+        pf.predict(Pose2D(0.0, 0.0, 0.0), PPM)
+        pf.update([hyp(Pose2D(*far, 1.0))], PPM)
+        assert pf.injected == 0
+    assert np.hypot(*(pf.particles[:, :2].mean(0) - 100.0)) < 0.5 * PPM            # the cloud stayed put
+    pf, injected = filt(), []
+    for k in range(4):                                   # one place, moving 0.1 m per step with the odometry
+        pf.predict(Pose2D(0.1, 0.0, 0.0), PPM)
+        pf.update([hyp(Pose2D(600.0 + 4.0 * (k + 1), 100.0, 0.0))], PPM)
+        injected.append(pf.injected)
+    assert injected == [0, 0, 40, 0]                      # lost_updates = 3 agreeing lost updates, then 10 %
+
+
 def test_paper_variant_without_injection_does_not_inject():
     pf = ParticleFilter(FilterConfig(particles=300, injection=0.0), rng=np.random.default_rng(5))
     pf.init_global(np.ones((100, 100), bool))

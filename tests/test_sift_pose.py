@@ -136,14 +136,14 @@ def test_node_attributes_and_candidates(free):
     assert len(d["region_sift"]) == 2 and "region_sift" not in g.nodes["b"]
     fresh = scan_features(reference(free, P), config)
     assert np.array_equal(d["sift_uv"], fresh.keypoints) and d["sift_ppu"] == pytest.approx(fresh.pixels_per_unit)
-    cands = node_candidates(g, free, [("a", 0.9), ("b", 0.1)])
+    cands = node_candidates(g, [("a", 0.9), ("b", 0.1)])
     assert [c.node for c in cands] == ["a", "a", "a", "b"]
     assert np.allclose(cands[1].xy, P + OFFSET)
     assert np.array_equal(cands[0].features.image, fresh.image)
-    one = node_candidates(g, free, [("a", 0.9, 1), ("a", 0.9, None)])
+    one = node_candidates(g, [("a", 0.9, 1), ("a", 0.9, None)])
     assert np.allclose(one[0].xy, P - OFFSET) and np.allclose(one[1].xy, P)
-    assert len(node_candidates(g, free, [("a", 0.9)], use_regions=False)) == 1
+    assert len(node_candidates(g, [("a", 0.9)], use_regions=False)) == 1
     hyps = SiftPoseEstimator(config).estimate(observation(free, P + OFFSET), cands)
     assert hyps and hyps[0].node == "a" and "b" not in [h.node for h in hyps]
     with pytest.raises(FpreproError, match="image_size"):
-        node_candidates(g, free, [("a", 0.9)], config=SiftConfig(image_size=256))
+        node_candidates(g, [("a", 0.9)], config=SiftConfig(image_size=256))

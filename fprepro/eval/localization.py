@@ -35,14 +35,20 @@ from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import LocalizerConfig, PreparedFloorplan, ScalelessLocalizer
 from fprepro.paths import DATA, REPO, results_dir
 from fprepro.sim.config import Environment, load_environment
-from fprepro.stages import SceneEncoder
+from fprepro.stages import PoseHypothesis, SceneEncoder
 
+OURS_VARIANTS = {"paper": LocalizerConfig.paper(), "kit": LocalizerConfig()}   # the filter after SIFT
 START_STD = (0.10, 0.10, 0.05)        # m, m, rad: the same initial-pose noise for every method
 LI_RADIUS_M = 0.5                     # Li et al.: correction within this distance of an FTG junction (assumption)
 LI_RESET_STD = (0.05, 0.05, 0.02)     # m, m, rad: noise of the handed-over pose (assumption)
 PROFILE_FRAMES = {"quick": 250, "full": 3000}
-TABLE2_ROWS = (("AMCL (s=1.0)", "amcl", 1.0), ("AMCL (s=0.5)", "amcl", 0.5), ("Li et al. (s=0.5)", "li", 0.5),
-               ("AMCL (s=2.0)", "amcl", 2.0), ("Li et al. (s=2.0)", "li", 2.0), ("Ours", "ours", None))
+RECOVERY_M = 0.5                      # global start / kidnapping: recovered once the error stays below this
+# (row, method, scale handed over, ours' filter variant, the paper's row it is compared with)
+TABLE2_ROWS = (("AMCL (s=1.0)", "amcl", 1.0, None, "AMCL (s=1.0)"), ("AMCL (s=0.5)", "amcl", 0.5, None, "AMCL (s=0.5)"),
+               ("Li et al. (s=0.5)", "li", 0.5, None, "Li et al. (s=0.5)"),
+               ("AMCL (s=2.0)", "amcl", 2.0, None, "AMCL (s=2.0)"), ("Li et al. (s=2.0)", "li", 2.0, None, "Li et al. (s=2.0)"),
+               ("Ours (paper's filter)", "ours", None, "paper", "Ours"),
+               ("Ours (kit: outlier floor + sensor resetting)", "ours", None, "kit", "Ours"))
 
 
 @dataclass
@@ -65,11 +71,17 @@ class Episode:
         est, truth = self.estimates_m(), self.rec.truth.poses_m
         err = np.hypot(*(est[:, :2] - truth[:, :2]).T)
         final_scale = self.scale_track[-1]
+        extra = dict(self.extra)
+        if self.rec.truth.kidnap_frame is not None:
+            extra["kidnap_frame"] = self.rec.truth.kidnap_frame
+            extra["recovered_after_frames"] = frames_to_recover(err, self.rec.truth.kidnap_frame)
+        if self.extra.get("start") == "global":
+            extra["converged_after_frames"] = frames_to_recover(err)
         return {"method": self.method, "frames": int(len(est)), "route_m": round(self.rec.route_m, 3),
                 "ate_m": round(ate_rmse(est, truth), 4), "rpe_m": round(rpe_rmse(est, truth), 4),
                 "final_error_m": round(float(err[-1]), 4),
                 "scale_estimate": None if not np.isfinite(final_scale) else round(float(final_scale), 6),
-                "scale_true": self.rec.truth.meters_per_pixel, **self.extra}
+                "scale_true": self.rec.truth.meters_per_pixel, **extra}
 
     def write_tum(self, path) -> None:
         write_tum(path, self.rec.robot.stamps, self.estimates_m())
@@ -82,10 +94,46 @@ def start_pose_m(rec: Recording, seed: int) -> Pose2D:
     return Pose2D(float(x), float(y), float(th))
 
 
-def replay_ours(rec: Recording, prepared: PreparedFloorplan, encoder: SceneEncoder, seed: int = 0,
-                start: str = "tracking") -> Episode:
-    """The paper's method on a recording (``start``: ``tracking`` from the noisy true pose, or ``global``)."""
-    loc = ScalelessLocalizer(prepared, encoder, np.random.default_rng(seed))
+def frames_to_recover(error_m: np.ndarray, start: int = 0, tolerance_m: float = RECOVERY_M) -> int | None:
+    """Frames from ``start`` until the position error stays below ``tolerance_m`` to the end (None: never)."""
+    bad = np.flatnonzero(np.asarray(error_m)[start:] >= tolerance_m)
+    if bad.size == 0:
+        return 0
+    return None if bad[-1] + 1 >= len(error_m) - start else int(bad[-1] + 1)
+
+
+@dataclass
+class SceneSetup:
+    """A scene's recording and its prepared floorplan (shared by every method), and ours' hypotheses."""
+
+    rec: Recording
+    plan: Floorplan
+    prepared: PreparedFloorplan
+    _hypotheses: list | None = field(default=None, repr=False)
+
+    def hypotheses(self, encoder: SceneEncoder) -> list[list[PoseHypothesis]]:
+        """III-C.1 + III-C.2 on every recorded outer boundary, computed once (they do not depend on the
+        filter, its seed or its start), so every filter variant and seed replays the same fits."""
+        if self._hypotheses is None:
+            loc = ScalelessLocalizer(self.prepared, encoder)
+            self._hypotheses = [loc.hypotheses(self.rec.robot.outer_scan(i)) for i in range(len(self.rec.robot))]
+        return self._hypotheses
+
+
+def setup_scene(spec: RouteSpec, encoder: SceneEncoder, config: LocalizerConfig = LocalizerConfig()) -> SceneSetup:
+    plan = open_floorplan(spec.source, base=REPO)
+    return SceneSetup(record_route(spec), plan, PreparedFloorplan.build(plan, encoder, config))
+
+
+def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: str = "tracking",
+                variant: str = "kit") -> Episode:
+    """The paper's method on a recording (``start``: ``tracking`` from the noisy true pose, or ``global``;
+    ``variant``: the filter of :data:`OURS_VARIANTS`, ``paper`` or ``kit``)."""
+    if variant not in OURS_VARIANTS:
+        raise FpreproError(f"unknown filter variant {variant!r}; use {' or '.join(OURS_VARIANTS)}")
+    rec = setup.rec
+    loc = ScalelessLocalizer(setup.prepared, encoder, np.random.default_rng(seed),
+                             filter_config=OURS_VARIANTS[variant])
     if start == "global":
         loc.start_global()
     else:
@@ -93,13 +141,14 @@ def replay_ours(rec: Recording, prepared: PreparedFloorplan, encoder: SceneEncod
         s = rec.truth.meters_per_pixel              # the evaluator converts the start into the floorplan frame
         loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
     poses, scales, accepted = [], [], 0
-    for i in range(len(rec.robot)):
-        out = loc.step(rec.robot.outer_scan(i), rec.robot.increment(i))
+    for i, hyps in enumerate(setup.hypotheses(encoder)):
+        out = loc.filter_step(hyps, rec.robot.increment(i))
         poses.append(out.pose.as_array())
         scales.append(np.nan if out.estimated_m_per_px is None else out.estimated_m_per_px)
-        accepted += bool(out.hypotheses)
+        accepted += bool(hyps)
     return Episode("ours", None, np.array(poses), np.array(scales), rec,
-                   {"frames_with_fit": accepted, "scale_rel_std": loc.scale.relative_std})
+                   {"variant": variant, "start": start, "frames_with_fit": accepted,
+                    "scale_rel_std": loc.scale.relative_std})
 
 
 def junctions_px(prepared: PreparedFloorplan) -> np.ndarray:
@@ -108,15 +157,18 @@ def junctions_px(prepared: PreparedFloorplan) -> np.ndarray:
 
 
 def replay_amcl(rec: Recording, plan: Floorplan, s: float, seed: int = 0, li_junctions_px: np.ndarray | None = None,
-                config: AmclConfig = AmclConfig()) -> Episode:
+                config: AmclConfig = AmclConfig(), start: str = "tracking") -> Episode:
     """AMCL(s) on a recording; with ``li_junctions_px``, Li et al.'s oracle corrections at those junctions."""
     if not s > 0:
         raise FpreproError(f"the scale handed to AMCL must be positive, got {s}")
     true_mpp = rec.truth.meters_per_pixel
     res = s * true_mpp                              # the map resolution AMCL is told (the harness hands it over)
     amcl = Amcl(plan.free, res, config, np.random.default_rng(seed))
-    p = start_pose_m(rec, seed)
-    amcl.init_pose(Pose2D(p.x * s, p.y * s, p.theta))   # world metres -> AMCL's map frame (metres at resolution res)
+    if start == "global":
+        amcl.init_global()
+    else:
+        p = start_pose_m(rec, seed)
+        amcl.init_pose(Pose2D(p.x * s, p.y * s, p.theta))   # world metres -> AMCL's map frame (metres at res)
     rng = np.random.default_rng([seed, 11])
     inside, resets, poses = np.zeros(len(li_junctions_px) if li_junctions_px is not None else 0, bool), 0, []
     for i in range(len(rec.robot)):
@@ -132,41 +184,31 @@ def replay_amcl(rec: Recording, plan: Floorplan, s: float, seed: int = 0, li_jun
         e = amcl.estimate()
         poses.append((e.x / res, e.y / res, e.theta))
     method = "amcl" if li_junctions_px is None else "li"
-    extra = {"scale_given": s} if li_junctions_px is None else {"scale_given": s, "corrections": resets}
+    extra = {"scale_given": s, "start": start,
+             "recovery_alphas": [config.recovery_alpha_slow, config.recovery_alpha_fast]}
+    if li_junctions_px is not None:
+        extra["corrections"] = resets
     return Episode(method, s, np.array(poses), np.full(len(poses), res), rec, extra)
 
 
 def scene_route(name: str, profile: str = "quick", seed: int = 0, env: Environment | None = None,
-                odometry_scale: float = 1.0) -> RouteSpec:
+                odometry_scale: float = 1.0, kidnap_at_s: float | None = None) -> RouteSpec:
     """The declared localization route of a catalogue scene (its prefix in the quick profile)."""
     env = env or load_environment()
     sc = env.scene(name)
     if len(sc.route) < 2:
         raise FpreproError(f"scene {name} declares no localization route (route = [[x, y], ...] in scenes.toml)")
     return RouteSpec(name, sc.source, sc.route, sc.true_meters_per_pixel, sc.clutter, seed,
-                     PROFILE_FRAMES[profile], sc.wall_height, odometry_scale)
-
-
-@dataclass
-class SceneSetup:
-    """A scene's recording and its prepared floorplan (shared by every method)."""
-
-    rec: Recording
-    plan: Floorplan
-    prepared: PreparedFloorplan
-
-
-def setup_scene(spec: RouteSpec, encoder: SceneEncoder, config: LocalizerConfig = LocalizerConfig()) -> SceneSetup:
-    plan = open_floorplan(spec.source, base=REPO)
-    return SceneSetup(record_route(spec), plan, PreparedFloorplan.build(plan, encoder, config))
+                     PROFILE_FRAMES[profile], sc.wall_height, odometry_scale, kidnap_at_s)
 
 
 def run_method(setup: SceneSetup, method: str, scale: float | None, encoder: SceneEncoder, seed: int = 0,
-               start: str = "tracking") -> Episode:
+               start: str = "tracking", variant: str = "kit", amcl: AmclConfig = AmclConfig()) -> Episode:
     if method == "ours":
-        return replay_ours(setup.rec, setup.prepared, encoder, seed, start)
+        return replay_ours(setup, encoder, seed, start, variant)
     if method in ("amcl", "li"):
-        return replay_amcl(setup.rec, setup.plan, scale, seed, junctions_px(setup.prepared) if method == "li" else None)
+        return replay_amcl(setup.rec, setup.plan, scale, seed, junctions_px(setup.prepared) if method == "li" else None,
+                           amcl, start)
     raise FpreproError(f"unknown method {method!r}; use ours, amcl or li")
 
 
@@ -179,22 +221,22 @@ def table2(profile: str = "quick", seeds: int = 1, scenes: tuple[str, ...] | Non
     env = load_environment()
     scenes = tuple(scenes or env.evaluation_scenes)
     encoder = load_encoder()
-    cells: dict[str, dict[str, list]] = {row: {sc: [] for sc in scenes} for row, _, _ in TABLE2_ROWS}
+    cells: dict[str, dict[str, list]] = {row[0]: {sc: [] for sc in scenes} for row in TABLE2_ROWS}
     scale_end = {sc: [] for sc in scenes}
     for seed in range(seeds):
         for sc in scenes:
             setup = setup_scene(scene_route(sc, profile, seed, env), encoder)
-            for row, method, s in TABLE2_ROWS:
-                ep = run_method(setup, method, s, encoder, seed)
+            for row, method, s, variant, _ in TABLE2_ROWS:
+                ep = run_method(setup, method, s, encoder, seed, variant=variant or "kit")
                 cells[row][sc].append(ep.summary())
-                if method == "ours":
+                if variant == "kit":
                     scale_end[sc].append(ep.summary()["scale_estimate"])
                 progress(f"seed {seed} {sc} {row}: ATE {cells[row][sc][-1]['ate_m']:.3f} m, "
                          f"RPE {cells[row][sc][-1]['rpe_m']:.4f} m ({len(setup.rec.robot)} frames)")
     table = {"profile": profile, "seeds": seeds, "scenes": list(scenes), "rows": {},
              "note": "ATE: RMSE of position error, no alignment; RPE: translation RMSE over one frame (0.1 s), "
                      "evo's definition; metres"}
-    for row, _, _ in TABLE2_ROWS:
+    for row, *_ in TABLE2_ROWS:
         r = {}
         for sc in scenes:
             ate = [c["ate_m"] for c in cells[row][sc]]
@@ -214,10 +256,11 @@ def table2_markdown(table: dict) -> str:
     scenes = table["scenes"]
     head = "| method | " + " | ".join(f"{sc} ATE | {sc} RPE" for sc in scenes) + " | avg ATE | avg RPE |"
     lines = [head, "|---" * (2 * len(scenes) + 3) + "|"]
+    paper_row = {row[0]: row[4] for row in TABLE2_ROWS}
     for row, cols in table["rows"].items():
         cells = []
         for sc in scenes + ["average"]:
-            p = paper["rows"].get(row, {}).get(paper["scene_map"].get(sc, sc), {})
+            p = paper["rows"].get(paper_row.get(row, row), {}).get(paper["scene_map"].get(sc, sc), {})
             for k in ("ate_m", "rpe_m"):
                 ours = cols[sc][k]
                 ref = p.get(k)

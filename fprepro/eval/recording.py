@@ -38,6 +38,7 @@ from fprepro.sim.simulation import make_simulation
 from fprepro.sim.world import configuration_space
 
 DRIVER_LOOKAHEAD_M = 0.35      # the scripted driver's pure-pursuit lookahead (corners of 1 m doors)
+KIDNAP_MIN_M = 4.0             # a kidnapping moves the robot at least this far (straight line)
 RECORDING_SOURCES = (boundary_module, driver, lidar, robot, simulation, world)
 
 
@@ -54,6 +55,7 @@ class RouteSpec:
     max_frames: int = 800
     wall_height: float = 2.6
     odometry_scale: float = 1.0          # multiplies alpha1..alpha4 (the office stand-in uses 3)
+    kidnap_at_s: float | None = None     # teleport the robot ahead along its route at this time (no odometry)
 
 
 @dataclass
@@ -88,6 +90,7 @@ class TruthStream:
 
     poses_m: np.ndarray
     meters_per_pixel: float
+    kidnap_frame: int | None = None      # first frame after the teleport (None: not kidnapped)
 
 
 @dataclass
@@ -137,8 +140,11 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
                          spec.wall_height) as sim:
         waypoints = drive_path(sim, pixels_to_meters(places[1:], spec.meters_per_pixel), env.robot.radius)
         sim.observe()                                   # frame 0 resets the odometry; it is not recorded
-        blocked = False
-        for _ in range(spec.max_frames):
+        blocked, kidnap_frame = False, None
+        for frame in range(spec.max_frames):
+            if spec.kidnap_at_s is not None and kidnap_frame is None and sim.time >= spec.kidnap_at_s:
+                sim.teleport(kidnap_pose(sim, waypoints))
+                kidnap_frame = frame
             v, w, done = pure_pursuit(sim.robot.pose, waypoints, lookahead=DRIVER_LOOKAHEAD_M)
             if done:
                 break
@@ -154,10 +160,13 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
         max_range = float(env.lidar.max_range)
     if len(rows["stamps"]) < 2:
         raise FpreproError(f"{spec.name}: the route gave fewer than two frames")
+    if spec.kidnap_at_s is not None and kidnap_frame is None:
+        raise FpreproError(f"{spec.name}: the route ends at {rows['stamps'][-1]:.1f} s, before the kidnapping at "
+                           f"{spec.kidnap_at_s:g} s; choose an earlier --kidnap-at")
     rec = Recording(spec, RobotStream(np.array(rows["stamps"]), np.array(rows["outer"], np.float32),
                                       np.array(rows["outer_hit"]), np.array(rows["slice"], np.float32),
                                       np.array(rows["slice_hit"]), np.array(rows["odometry"]), max_range),
-                    TruthStream(np.array(rows["truth"]), spec.meters_per_pixel), key)
+                    TruthStream(np.array(rows["truth"]), spec.meters_per_pixel, kidnap_frame), key)
     if cache:
         _save(path, rec)
     return rec
@@ -172,7 +181,8 @@ def _save(path, rec: Recording) -> None:
     tmp = path.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, stamps=r.stamps, outer=r.outer, outer_hit=r.outer_hit, slice=r.slice,
                         slice_hit=r.slice_hit, odometry=r.odometry, max_range=r.max_range,
-                        truth=t.poses_m, meters_per_pixel=t.meters_per_pixel)
+                        truth=t.poses_m, meters_per_pixel=t.meters_per_pixel,
+                        kidnap_frame=-1 if t.kidnap_frame is None else t.kidnap_frame)
     tmp.replace(path)
 
 
@@ -180,7 +190,28 @@ def _load(path, spec: RouteSpec, key: str) -> Recording:
     z = np.load(path)
     robot_stream = RobotStream(z["stamps"], z["outer"], z["outer_hit"], z["slice"], z["slice_hit"], z["odometry"],
                                float(z["max_range"]))
-    return Recording(spec, robot_stream, TruthStream(z["truth"], float(z["meters_per_pixel"])), key)
+    k = int(z["kidnap_frame"])
+    return Recording(spec, robot_stream, TruthStream(z["truth"], float(z["meters_per_pixel"]), None if k < 0 else k),
+                     key)
+
+
+def kidnap_pose(sim, path_m: np.ndarray) -> Pose2D:
+    """Where a kidnapping puts the robot: a collision-free point of its own path further on, at least
+    :data:`KIDNAP_MIN_M` away (straight line) and past 40 % of the path left, heading along the path."""
+    p = np.array([sim.robot.pose.x, sim.robot.pose.y])
+    i = int(np.argmin(np.hypot(*(path_m - p).T)))
+    ahead = path_m[i:]
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ahead, axis=0).T))])
+    far = np.hypot(*(ahead - p).T) >= KIDNAP_MIN_M
+    for j in np.flatnonzero(far & (along >= 0.4 * along[-1])).tolist() + np.flatnonzero(far).tolist():
+        if j + 1 >= len(ahead):
+            continue
+        d = ahead[j + 1] - ahead[j]
+        pose = Pose2D(float(ahead[j, 0]), float(ahead[j, 1]), float(np.arctan2(d[1], d[0])))
+        if not sim.robot.collides(pose):
+            return pose
+    raise FpreproError(f"no kidnapping possible: the route left has no free point {KIDNAP_MIN_M:g} m away; "
+                       "choose an earlier --kidnap-at")
 
 
 def reachable_cells(sim, margin: float = 0.1) -> np.ndarray:

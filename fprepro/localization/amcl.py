@@ -38,6 +38,7 @@ Parameters (:class:`AmclConfig`), nav2's names and defaults::
     recovery_alpha_slow, _fast     0.0, 0.0       Augmented-MCL averages (0: recovery off)
     pf_err, pf_z                   0.05, 0.99     the KLD bound's error and quantile
     initial_std                    0.5 m, 0.5 m, pi/12  nav2's init_cov_ (0.5^2, 0.5^2, (pi/12)^2)
+    map_obstacles                  "surface"      the kit's: how the floorplan becomes the map (LikelihoodField)
 
 KLD bins are nav2's hard-coded 0.5 m x 0.5 m x 10 deg (:data:`KLD_BIN`).
 
@@ -116,6 +117,7 @@ class AmclConfig:
     pf_err: float = 0.05
     pf_z: float = 0.99
     initial_std: tuple[float, float, float] = (0.5, 0.5, float(np.pi / 12.0))
+    map_obstacles: str = "surface"         # how the floorplan becomes the occupancy map (LikelihoodField)
 
     def __post_init__(self):
         if not (1 <= int(self.min_particles) <= int(self.max_particles)):
@@ -163,17 +165,39 @@ def _check_resolution(res) -> float:
     return r
 
 
-class LikelihoodField:
-    """Distance (m) from each cell to the nearest occupied cell, capped at ``max_dist`` (nav2's ``occ_dist``)."""
+MAP_OBSTACLES = ("surface", "filled")
 
-    def __init__(self, free: np.ndarray, resolution_m_per_px: float, max_dist: float = 2.0):
+
+def wall_surface(free: np.ndarray) -> np.ndarray:
+    """The occupied cells a laser can see: non-free cells with a free 8-neighbour (the walls' faces)."""
+    return ~free & ndimage.binary_dilation(free, structure=np.ones((3, 3), bool))
+
+
+class LikelihoodField:
+    """Distance (m) from each cell to the nearest occupied cell, capped at ``max_dist`` (nav2's ``occ_dist``).
+
+    ``obstacles`` says how the floorplan becomes nav2's occupancy map.  ``"surface"`` (default): the
+    walls' faces are occupied (:func:`wall_surface`) and everything else that is not free is *unknown*,
+    as in a map a SLAM run would save, so nav2's field (the distance to the nearest *occupied* cell)
+    is low only near a face.  ``"filled"``: every non-free cell is occupied, as map_server reads a
+    black-filled image -- then a beam that ends anywhere inside a thick black region (a wall mass, the
+    outside of the building) scores as a perfect hit, particles that wander into walls score as well
+    as the true pose and AMCL drifts off on the HM3D-derived plans (measured on hm3d_9: 8 m after 25 m
+    with a perfect laser).
+    """
+
+    def __init__(self, free: np.ndarray, resolution_m_per_px: float, max_dist: float = 2.0,
+                 obstacles: str = "surface"):
         self.free = _check_free(free)
         self.resolution = _check_resolution(resolution_m_per_px)
         self.max_dist = float(max_dist)
-        if self.free.all():
+        if obstacles not in MAP_OBSTACLES:
+            raise FpreproError(f"AMCL map obstacles must be one of {MAP_OBSTACLES}, got {obstacles!r}")
+        occupied = wall_surface(self.free) if obstacles == "surface" else ~self.free
+        if not occupied.any():
             d = np.full(self.free.shape, self.max_dist)
         else:
-            d = ndimage.distance_transform_edt(self.free) * self.resolution
+            d = ndimage.distance_transform_edt(~occupied) * self.resolution
         self.distance = np.minimum(d, self.max_dist)
 
     @property
@@ -392,7 +416,8 @@ class Amcl:
     def __init__(self, free: np.ndarray, resolution_m_per_px: float, config: AmclConfig = AmclConfig(),
                  rng: np.random.Generator | None = None):
         self.config = config
-        self.field = LikelihoodField(free, resolution_m_per_px, config.laser_likelihood_max_dist)
+        self.field = LikelihoodField(free, resolution_m_per_px, config.laser_likelihood_max_dist,
+                                     config.map_obstacles)
         self.rng = np.random.default_rng(0) if rng is None else rng
         self._particles = np.zeros((0, 3))
         self._weights = np.zeros(0)

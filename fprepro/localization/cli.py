@@ -68,7 +68,15 @@ def _localize_parser(sub) -> None:
     p.add_argument("--method", choices=("ours", "amcl", "li"), default="ours")
     p.add_argument("--scale", type=float, default=None, metavar="F",
                    help="AMCL / Li: the map scale handed over, as a multiple of the true one (default 1.0)")
-    p.add_argument("--start", choices=("tracking", "global"), default="tracking")
+    p.add_argument("--start", choices=("tracking", "global"), default="tracking",
+                   help="tracking: from the true first pose with small noise; global: no initial pose")
+    p.add_argument("--kidnap-at", dest="kidnap_at", type=float, default=None, metavar="SECONDS",
+                   help="teleport the robot ahead along its route at this time (recorded apart; the JSON gains "
+                        "kidnap_frame and recovered_after_frames)")
+    p.add_argument("--variant", choices=("kit", "paper"), default="kit",
+                   help="ours: kit (outlier floor + sensor resetting, default) or the paper's plain filter")
+    p.add_argument("--recovery-alphas", dest="recovery", type=float, nargs=2, default=None,
+                   metavar=("SLOW", "FAST"), help="AMCL / Li: recovery_alpha_slow and _fast (nav2 default 0 0)")
     p.add_argument("--seed", type=int, default=0, metavar="K")
     p.add_argument("--profile", choices=("quick", "full"), default="quick")
     p.add_argument("--tum", metavar="FILE", help="write the trajectory as TUM (timestamp tx ty tz qx qy qz qw)")
@@ -90,25 +98,32 @@ def _check_localize_args(args) -> None:
         raise FpreproError(f"--scale must be a positive multiple of the true scale, got {args.scale}")
     if args.floorplan and args.sim_scale is None:
         raise FpreproError("--floorplan needs --meters-per-pixel (the world's true scale, for the simulator)")
-    if args.start == "global" and args.method != "ours":
-        raise FpreproError("--start global is for ours; AMCL starts from the (noisy) true pose here")
+    if args.kidnap_at is not None and not args.kidnap_at > 0:
+        raise FpreproError(f"--kidnap-at must be a positive time in seconds, got {args.kidnap_at}")
+    if args.method == "ours" and args.recovery is not None:
+        raise FpreproError("--recovery-alphas is for AMCL and Li et al.; ours has --variant")
+    if args.recovery is not None and (min(args.recovery) < 0 or max(args.recovery) >= 1):
+        raise FpreproError(f"--recovery-alphas must lie in [0, 1), got {args.recovery}")
 
 
 def run_localize(args) -> int:
     from fprepro.eval.localization import (PROFILE_FRAMES, run_method, scene_route,   # heavy: torch, pybullet
                                            setup_scene)
     from fprepro.geometry import check_scale
+    from fprepro.localization.amcl import AmclConfig
     from fprepro.localization.encoder import load_encoder
     from fprepro.sim.config import load_environment
     _check_localize_args(args)
     env = load_environment()
     if args.scene:
-        spec = scene_route(args.scene, args.profile, args.seed, env)
+        spec = scene_route(args.scene, args.profile, args.seed, env, kidnap_at_s=args.kidnap_at)
     else:
         spec = _generated_route_spec(args, env, check_scale(args.sim_scale), PROFILE_FRAMES[args.profile])
     encoder = load_encoder()
     setup = setup_scene(spec, encoder)
-    ep = run_method(setup, args.method, args.scale if args.scale is not None else 1.0, encoder, args.seed, args.start)
+    slow, fast = args.recovery or (0.0, 0.0)
+    ep = run_method(setup, args.method, args.scale if args.scale is not None else 1.0, encoder, args.seed, args.start,
+                    args.variant, AmclConfig(recovery_alpha_slow=slow, recovery_alpha_fast=fast))
     out = ep.summary()
     if args.tum:
         ep.write_tum(args.tum)
@@ -118,6 +133,9 @@ def run_localize(args) -> int:
         print(f"{spec.name}: {args.method}, {out['frames']} frames, {out['route_m']:.1f} m: ATE {out['ate_m']:.3f} m, "
               f"RPE {out['rpe_m']:.4f} m, final error {out['final_error_m']:.3f} m; scale {out['scale_estimate']} "
               f"m/px (true {out['scale_true']})")
+        for key in ("recovered_after_frames", "converged_after_frames"):
+            if key in out:
+                print(f"{key.replace('_', ' ')}: {out[key]}")
     return 0
 
 
@@ -131,7 +149,7 @@ def _generated_route_spec(args, env, scale: float, frames: int):
         reach = reachable_cells(sim)
     places = generated_route(interpret(plan).graph, reach, 6, args.seed)
     return RouteSpec(f"user/{plan.name}", str(Path(args.floorplan).resolve()) if Path(args.floorplan).exists()
-                     else args.floorplan, tuple(places), scale, clutter, args.seed, frames)
+                     else args.floorplan, tuple(places), scale, clutter, args.seed, frames, kidnap_at_s=args.kidnap_at)
 
 
 def run_table2(args) -> int:

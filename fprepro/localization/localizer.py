@@ -18,7 +18,7 @@ pose.  :class:`PreparedFloorplan` holds what is computed once per plan (FTG, Tab
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
@@ -44,6 +44,15 @@ class LocalizerConfig:
     sift: SiftConfig = SiftConfig()
     filter: FilterConfig = FilterConfig()
     sensor: SensorConfig = SensorConfig()
+
+    @classmethod
+    def paper(cls, **kw) -> "LocalizerConfig":
+        """The paper's filter (no outlier floor, no sensor resetting); retrieval and SIFT as configured."""
+        return cls(filter=FilterConfig.paper(), sensor=SensorConfig.paper(), **kw)
+
+    def with_filter_of(self, other: "LocalizerConfig") -> "LocalizerConfig":
+        """This config with ``other``'s filter and sensor model (the stages after SIFT)."""
+        return replace(self, filter=other.filter, sensor=other.sensor)
 
 
 @dataclass
@@ -93,10 +102,12 @@ class ScalelessLocalizer:
     estimator: PoseEstimator | None = None
     sensor_model: SensorModel | None = None
     scale: ScaleEstimator = field(default_factory=ScaleEstimator)
+    filter_config: LocalizerConfig | None = None     # the filter and sensor model; default the floorplan's
     pf: ParticleFilter = field(init=False)
 
     def __post_init__(self):
-        cfg = self.floorplan.config
+        cfg = self.floorplan.config if self.filter_config is None else \
+            self.floorplan.config.with_filter_of(self.filter_config)
         self.estimator = self.estimator or SiftPoseEstimator(cfg.sift)
         self.sensor_model = self.sensor_model or GaussianMixtureSensorModel(cfg.sensor)
         self.pf = ParticleFilter(cfg.filter, self.sensor_model, self.rng)
@@ -114,11 +125,15 @@ class ScalelessLocalizer:
         fp = self.floorplan
         query = self.encoder.embed_scans([outer])[0]
         refs = fp.index.top_references(query, fp.config.k)
-        candidates = node_candidates(fp.graph, fp.plan.free, refs, use_regions=fp.config.region_samples > 0,
+        candidates = node_candidates(fp.graph, refs, use_regions=fp.config.region_samples > 0,
                                      config=fp.config.sift)
         return self.estimator.estimate(outer, candidates)
 
     def step(self, outer: Scan, increment: OdometryIncrement) -> LocalizationStep:
-        hyps = self.hypotheses(outer)
-        pose = self.pf.step(increment.delta, hyps, self.scale)
-        return LocalizationStep(pose, self.scale.value, self.scale.relative_std, hyps)
+        """One frame: hypotheses from the outer boundary, then the filter (:meth:`filter_step`)."""
+        return self.filter_step(self.hypotheses(outer), increment)
+
+    def filter_step(self, hypotheses: list[PoseHypothesis], increment: OdometryIncrement) -> LocalizationStep:
+        """III-C.3 on one frame's accepted hypotheses (a replay may reuse hypotheses computed once)."""
+        pose = self.pf.step(increment.delta, hypotheses, self.scale)
+        return LocalizationStep(pose, self.scale.value, self.scale.relative_std, hypotheses)

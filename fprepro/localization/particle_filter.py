@@ -26,15 +26,23 @@ Resampling: low-variance (systematic) resampling when the effective sample
 size ``1 / sum w_i^2`` drops below ``resample_threshold * N``.  No update (and
 no resampling) happens when there is no hypothesis.
 
-Extension beyond the paper -- **sensor resetting** (``FilterConfig.injection``,
-Lenser & Veloso 2000; cf. Augmented MCL, Probabilistic Robotics Table 8.3): when
-the filter has lost track, a fraction ``injection`` of the particles is re-drawn
-from the current hypotheses' mixture before weighting.  This gives global
-localization and kidnap recovery.  *Lost* means: the weighted mean of the
-particles' likelihood, relative to the mixture's peak density, has stayed below
-``lost_likelihood`` (default ``exp(-9/2)``, a particle cloud on average three
-standard deviations from every hypothesis) for ``lost_updates`` consecutive
-updates.  ``injection=0`` is the paper's filter.
+Two extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :meth:`SensorConfig.paper`
+(the paper's filter), both on by default and reported beside it:
+
+- **Outlier floor** (``SensorConfig.outlier_sigmas``, default 3): the log-likelihood of a particle is
+  never below that of a lone component ``outlier_sigmas`` standard deviations away.  A frame whose only
+  accepted SIFT fits are wrong (a look-alike room metres away -- about one frame in fifty on the
+  evaluation routes) then leaves the weights almost untouched, instead of pulling all the weight onto
+  the particles nearest the wrong fit; particles well inside that distance are weighted as the paper's.
+- **Sensor resetting** (``FilterConfig.injection``, Lenser & Veloso 2000; cf. Augmented MCL,
+  Probabilistic Robotics Table 8.3): when the filter has lost track, a fraction ``injection`` of the
+  particles is re-drawn from the current hypotheses' mixture before weighting.  This gives global
+  localization and kidnap recovery.  *Lost* means: the weighted mean of the particles' likelihood,
+  relative to the mixture's peak density, is below ``lost_likelihood`` (default ``exp(-9/2)``, a cloud
+  on average three standard deviations from every hypothesis) on ``lost_updates`` consecutive
+  updates **whose hypotheses agree with each other** -- each lies within ``outlier_sigmas`` of one of
+  the previous lost update's hypotheses moved on by the odometry since.  Scattered wrong fits never
+  agree from frame to frame, so they never trigger a reset; a kidnapped robot's correct fits do.
 
 Everything is vectorised over particles; there is no global state and every
 random draw uses the ``numpy.random.Generator`` passed in.
@@ -107,10 +115,18 @@ class SensorConfig:
 
     sigma_xy_m: float = 0.3
     sigma_theta: float = 0.15
+    outlier_sigmas: float | None = 3.0     # the kit's outlier floor (module docstring); None: the paper's
 
     def __post_init__(self):
         _positive("sigma_xy_m", self.sigma_xy_m)
         _positive("sigma_theta", self.sigma_theta)
+        if self.outlier_sigmas is not None:
+            _positive("outlier_sigmas", self.outlier_sigmas)
+
+    @classmethod
+    def paper(cls, **kw) -> "SensorConfig":
+        """The paper's model: the plain mixture, no outlier floor."""
+        return cls(outlier_sigmas=None, **kw)
 
 
 class GaussianMixtureSensorModel:
@@ -138,7 +154,13 @@ class GaussianMixtureSensorModel:
             return np.zeros(n)
         if pixels_per_meter is None:
             pixels_per_meter = float(np.median([h.pixels_per_meter for h in hypotheses]))
-        return mixture_log_density(particles, _pose_rows(hypotheses), self.sigma(pixels_per_meter))
+        sigma = self.sigma(pixels_per_meter)
+        log_p = mixture_log_density(particles, _pose_rows(hypotheses), sigma)
+        c = self.config.outlier_sigmas
+        if c is None:
+            return log_p
+        floor = -0.5 * (3 * LOG_2PI + np.sum(np.log(sigma ** 2))) - 0.5 * c * c - np.log(len(hypotheses))
+        return np.maximum(log_p, floor)
 
 
 # ---------------------------------------------------------------------------- online scale estimate
@@ -225,8 +247,8 @@ class FilterConfig:
     before the first hypothesis, :meth:`ParticleFilter.predict` applies only
     the rotation and diffuses positions by ``trans * prior_pixels_per_meter``.
 
-    ``injection`` (0.1), ``lost_likelihood``, ``lost_updates``: sensor resetting,
-    the labelled extension of the module docstring; ``injection=0`` is the paper.
+    ``injection`` (0.1), ``lost_likelihood``, ``lost_updates`` (3): sensor resetting,
+    the labelled extension of the module docstring; ``injection=0`` (:meth:`paper`) is the paper.
     """
 
     particles: int = 1000
@@ -240,7 +262,8 @@ class FilterConfig:
     prior_pixels_per_meter: float = 20.0
     injection: float = 0.1
     lost_likelihood: float = float(np.exp(-4.5))
-    lost_updates: int = 2
+    lost_updates: int = 3
+    agree_sigmas: float = 3.0        # hypotheses of consecutive lost updates agree within this many sigma
 
     def __post_init__(self):
         if int(self.particles) < 1:
@@ -256,6 +279,12 @@ class FilterConfig:
             raise FpreproError(f"FilterConfig.lost_likelihood must be in (0, 1], got {self.lost_likelihood!r}")
         if int(self.lost_updates) < 1:
             raise FpreproError(f"FilterConfig.lost_updates must be at least 1, got {self.lost_updates!r}")
+        _positive("FilterConfig.agree_sigmas", self.agree_sigmas)
+
+    @classmethod
+    def paper(cls, **kw) -> "FilterConfig":
+        """The paper's filter: no sensor resetting."""
+        return cls(injection=0.0, **kw)
 
 
 def low_variance_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -281,6 +310,14 @@ def odometry_to_rtr(delta_m: Pose2D) -> tuple[float, float, float]:
     return rot1, trans, float(wrap_residual(delta_m.theta - rot1))
 
 
+def _move(poses: np.ndarray, rot1, trans_px, rot2) -> None:
+    """Apply ``rot1``, a translation (pixels) and ``rot2`` to ``(N, 3)`` poses in place (scalars or ``(N,)``)."""
+    heading = poses[:, 2] + rot1
+    poses[:, 0] += trans_px * np.cos(heading)
+    poses[:, 1] += trans_px * np.sin(heading)
+    poses[:, 2] = wrap_angle(heading + rot2)
+
+
 class ParticleFilter:
     """MCL on the floorplan (III-C.3): odometry in metres, hypotheses and particles in pixels.
 
@@ -299,6 +336,7 @@ class ParticleFilter:
         self.log_weights: np.ndarray | None = None
         self.lost_count = 0
         self.injected = 0            # particles injected by the last update
+        self._agreeing: np.ndarray | None = None   # (M, 3) px: hypotheses of the last lost update, moved on
 
     # -- state
     @property
@@ -320,6 +358,7 @@ class ParticleFilter:
         self.particles = particles
         self.log_weights = np.full(len(particles), -np.log(len(particles)))
         self.lost_count = 0
+        self._agreeing = None
 
     # -- initialisation
     def init_tracking(self, pose_px: Pose2D, pixels_per_meter_guess: float | None = None) -> None:
@@ -372,36 +411,58 @@ class ParticleFilter:
         p = self.particles
         if pixels_per_meter is None:
             p[:, :2] += self.rng.normal(size=(n, 2)) * (trans * c.prior_pixels_per_meter)
-        else:
-            ppm = _positive("pixels_per_meter", pixels_per_meter) * np.ones(n)
-            rel = _positive("scale_rel_std", scale_rel_std, allow_zero=True)
-            if rel > 0:
-                ppm = ppm * np.exp(rel * self.rng.normal(size=n))
-            heading = p[:, 2] + r1
-            p[:, 0] += t * ppm * np.cos(heading)
-            p[:, 1] += t * ppm * np.sin(heading)
-        p[:, 2] = wrap_angle(p[:, 2] + r1 + r2)
+            p[:, 2] = wrap_angle(p[:, 2] + r1 + r2)
+            self._agreeing = None
+            return
+        ppm = _positive("pixels_per_meter", pixels_per_meter) * np.ones(n)
+        rel = _positive("scale_rel_std", scale_rel_std, allow_zero=True)
+        if rel > 0:
+            ppm = ppm * np.exp(rel * self.rng.normal(size=n))
+        _move(p, r1, t * ppm, r2)
+        if self._agreeing is not None:                  # the lost update's hypotheses ride along, noise-free
+            _move(self._agreeing, rot1, trans * pixels_per_meter, rot2)
 
     # -- measurement
-    def _lost(self, log_lik: np.ndarray, hypotheses: Sequence[PoseHypothesis], ppm: float | None) -> bool:
-        peak = np.max(self.sensor_model.log_likelihood(_pose_rows(hypotheses), hypotheses, ppm))
+    def _spread(self, ppm: float) -> np.ndarray:
+        """The sensor model's ``(sigma_x, sigma_y, sigma_theta)`` in pixels (another model: the default)."""
+        gm = isinstance(self.sensor_model, GaussianMixtureSensorModel)
+        return (self.sensor_model if gm else GaussianMixtureSensorModel()).sigma(ppm)
+
+    def _lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float) -> bool:
+        """Whether the cloud is far from every hypothesis: the plain mixture (no outlier floor), averaged
+        over the weighted particles, relative to its peak, below ``lost_likelihood``."""
+        mu, sigma = _pose_rows(hypotheses), self._spread(ppm)
+        log_lik = mixture_log_density(self.particles, mu, sigma)
+        peak = np.max(mixture_log_density(mu, mu, sigma))
         mean_ratio = logsumexp(self.log_weights + log_lik) - peak
         return bool(mean_ratio < np.log(self.config.lost_likelihood))
 
-    def _inject(self, hypotheses: Sequence[PoseHypothesis], ppm: float | None, log_lik: np.ndarray) -> None:
-        """Sensor resetting: re-draw ``injection * N`` particles from the hypotheses' mixture."""
+    def _track_lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float) -> None:
+        """Count consecutive lost updates whose hypotheses agree (module docstring)."""
+        if not self._lost(hypotheses, ppm):
+            self.lost_count, self._agreeing = 0, None
+            return
+        mu = _pose_rows(hypotheses)
+        agree = np.zeros(len(mu), bool)
+        if self._agreeing is not None and len(self._agreeing):
+            d = (mu[:, None, :] - self._agreeing[None, :, :])
+            d[..., 2] = wrap_residual(d[..., 2])
+            maha = np.sqrt(np.sum((d / self._spread(ppm)) ** 2, axis=-1)).min(axis=1)
+            agree = maha <= self.config.agree_sigmas
+        if agree.any():
+            self.lost_count, self._agreeing = self.lost_count + 1, mu[agree]
+        else:
+            self.lost_count, self._agreeing = 1, mu
+
+    def _inject(self, means: np.ndarray, hypotheses: Sequence[PoseHypothesis], ppm: float,
+                log_lik: np.ndarray) -> None:
+        """Sensor resetting: re-draw ``injection * N`` particles about ``means`` (the agreeing hypotheses)."""
         n = len(self.particles)
         m = int(round(self.config.injection * n))
         if m == 0:
             return
-        if ppm is None:
-            ppm = float(np.median([h.pixels_per_meter for h in hypotheses]))
-        gm = isinstance(self.sensor_model, GaussianMixtureSensorModel)
-        sc = self.sensor_model.config if gm else SensorConfig()     # another model: the default spread
-        sd = np.array([sc.sigma_xy_m * ppm, sc.sigma_xy_m * ppm, sc.sigma_theta])
-        mu = _pose_rows(hypotheses)
         idx = self.rng.choice(n, size=m, replace=False)
-        new = mu[self.rng.integers(len(mu), size=m)] + self.rng.normal(size=(m, 3)) * sd
+        new = means[self.rng.integers(len(means), size=m)] + self.rng.normal(size=(m, 3)) * self._spread(ppm)
         new[:, 2] = wrap_angle(new[:, 2])
         self.particles[idx] = new
         self.log_weights[idx] = logsumexp(self.log_weights) - np.log(n)   # the mean prior weight
@@ -420,10 +481,11 @@ class ParticleFilter:
         log_lik = np.asarray(self.sensor_model.log_likelihood(self.particles, hypotheses, pixels_per_meter),
                              dtype=float)
         if self.config.injection > 0:
-            self.lost_count = self.lost_count + 1 if self._lost(log_lik, hypotheses, pixels_per_meter) else 0
+            ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
+            self._track_lost(hypotheses, ppm)
             if self.lost_count >= self.config.lost_updates:
-                self._inject(hypotheses, pixels_per_meter, log_lik)
-                self.lost_count = 0
+                self._inject(self._agreeing, hypotheses, ppm, log_lik)
+                self.lost_count, self._agreeing = 0, None
         lw = self.log_weights + log_lik
         total = logsumexp(lw)
         if not np.isfinite(total):            # every particle impossible: keep the prior weights

@@ -240,9 +240,10 @@ def add_sift_features(graph: nx.Graph, free: np.ndarray, config: SiftConfig = Si
     """Set Table I's SIFT attributes on every FTG node, from its virtual scan (heading 0):
 
     ``sift_uv`` (k, 2) keypoints, ``sift_desc`` (k, 128) descriptors, ``sift_ppu`` the image's pixels per
-    floorplan pixel and ``sift_size`` the image side.  A node with ``region_xy`` (m, 2) (the kit's node
-    regions, :func:`fprepro.localization.retrieval.add_node_embeddings`) also gets ``region_sift``: a list of
-    ``(uv, desc, ppu)`` for the virtual scans at those points.
+    floorplan pixel, ``sift_size`` the image side and ``sift_scan`` the virtual scan itself (kept for the
+    IoU test, so no frame casts rays again).  A node with ``region_xy`` (m, 2) (the kit's node regions,
+    :func:`fprepro.localization.retrieval.add_node_embeddings`) also gets ``region_sift``: a list of
+    ``(uv, desc, ppu, scan)`` for the virtual scans at those points.
     """
     check_ftg(graph)
     nodes = list(graph.nodes)
@@ -252,22 +253,23 @@ def add_sift_features(graph: nx.Graph, free: np.ndarray, config: SiftConfig = Si
     for n, scan in zip(nodes, virtual_scans(free, _node_xy(graph, nodes), beams)):
         f = scan_features(scan, config, sift)
         graph.nodes[n].update(sift_uv=f.keypoints, sift_desc=f.descriptors, sift_ppu=f.pixels_per_unit,
-                              sift_size=int(config.image_size))
+                              sift_size=int(config.image_size), sift_scan=scan)
         graph.nodes[n].pop("region_sift", None)
     for n in nodes:
         rxy = np.asarray(graph.nodes[n].get("region_xy", np.zeros((0, 2))), float).reshape(-1, 2)
         if len(rxy):
-            feats = [scan_features(s, config, sift) for s in virtual_scans(free, rxy, beams)]
-            graph.nodes[n]["region_sift"] = [(f.keypoints, f.descriptors, f.pixels_per_unit) for f in feats]
+            graph.nodes[n]["region_sift"] = [(f.keypoints, f.descriptors, f.pixels_per_unit, s)
+                                             for s in virtual_scans(free, rxy, beams)
+                                             for f in [scan_features(s, config, sift)]]
 
 
 def _reference(graph: nx.Graph, node: Any, ref: int | None, use_regions: bool) -> list[tuple[np.ndarray, tuple]]:
-    """``[(xy, (uv, desc, ppu))]`` of a node's reference ``ref`` (None/-1: the node's own scan; with
+    """``[(xy, (uv, desc, ppu, scan))]`` of a node's reference ``ref`` (None/-1: the node's own scan; with
     ``use_regions`` and ``ref`` None also every region reference)."""
     d = graph.nodes[node]
     if "sift_uv" not in d:
         raise FpreproError(f"FTG node {node!r} has no SIFT features; call add_sift_features first")
-    own = [(np.array([d["x"], d["y"]], float), (d["sift_uv"], d["sift_desc"], d["sift_ppu"]))]
+    own = [(np.array([d["x"], d["y"]], float), (d["sift_uv"], d["sift_desc"], d["sift_ppu"], d["sift_scan"]))]
     if not use_regions:
         return own
     rxy = np.asarray(d.get("region_xy", np.zeros((0, 2))), float).reshape(-1, 2)
@@ -284,8 +286,7 @@ def _reference(graph: nx.Graph, node: Any, ref: int | None, use_regions: bool) -
     return [regions[ref]]
 
 
-def node_candidates(graph: nx.Graph, free: np.ndarray, nodes_scores: Sequence[tuple],
-                    beams: int = 360, use_regions: bool = True,
+def node_candidates(graph: nx.Graph, nodes_scores: Sequence[tuple], use_regions: bool = True,
                     config: SiftConfig = SiftConfig()) -> list[Candidate]:
     """Candidates for retrieved nodes, their SIFT features taken from the node attributes.
 
@@ -296,9 +297,8 @@ def node_candidates(graph: nx.Graph, free: np.ndarray, nodes_scores: Sequence[tu
     - ``(node, score, reference)``: one scan only -- ``reference`` None or -1 is the node's own scan,
       ``r >= 0`` its region reference ``r`` (ignored without ``use_regions``).
 
-    Only the virtual scans (one vectorised ray cast) and their images are rebuilt (needed for the IoU
-    test); keypoints and descriptors are the stored ones.  ``config.image_size`` must be the one the
-    features were computed with.
+    Keypoints, descriptors and virtual scans are the stored ones; only the scan images (for the IoU
+    test) are redrawn.  ``config.image_size`` must be the one the features were computed with.
     """
     rows = []
     for item in nodes_scores:
@@ -312,11 +312,8 @@ def node_candidates(graph: nx.Graph, free: np.ndarray, nodes_scores: Sequence[tu
             raise FpreproError(f"FTG SIFT features were computed at image_size {size}, the estimator uses "
                                f"{config.image_size}; rerun add_sift_features with the estimator's config")
         rows += [(node, score, xy, f) for xy, f in _reference(graph, node, ref, use_regions)]
-    if not rows:
-        return []
-    scans = virtual_scans(free, np.array([r[2] for r in rows]), beams)
     out = []
-    for (node, score, xy, (uv, desc, ppu)), scan in zip(rows, scans):
+    for node, score, xy, (uv, desc, ppu, scan) in rows:
         img = scan_image(scan, int(config.image_size), pixels_per_unit=float(ppu))
         feat = ScanFeatures(img.image, float(ppu), scan.unit, np.asarray(uv, np.float32),
                             np.asarray(desc, np.float32))
