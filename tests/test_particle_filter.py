@@ -162,7 +162,7 @@ def kidnapped(t, pivot, rot=2.0, to=(10.0, 2.0)):
 @pytest.mark.parametrize("injection", [0.0, 0.1])
 def test_kidnap_recovery_needs_injection(injection):
     rng = np.random.default_rng(31)
-    truth, deltas = trajectory(50, rng, start=(5.0, 5.0, 0.0))
+    truth, deltas = trajectory(60, rng, start=(5.0, 5.0, 0.0))
     pf = ParticleFilter(FilterConfig(particles=1000, injection=injection), rng=np.random.default_rng(32))
     pf.init_tracking(to_px(truth[0]), PPM)
     scale = ScaleEstimator()
@@ -172,7 +172,7 @@ def test_kidnap_recovery_needs_injection(injection):
         est = pf.step(noisy(d, rng), [hyp(to_px(t))], scale)
         errs.append(np.hypot(est.x - t.x * PPM, est.y - t.y * PPM))
     assert max(errs[:20]) < 0.1 * PPM
-    if injection:
+    if injection:                  # reset after 4 agreeing lost updates and 0.5 m of travel
         assert max(errs[-20:]) < 0.1 * PPM
     else:                                                    # the paper's filter stays lost
         assert min(errs[-20:]) > 3.0 * PPM
@@ -191,8 +191,8 @@ def test_outlier_floor_by_hand_and_the_papers_model_without_it():
 
 
 def test_scattered_wrong_fits_do_not_reset_but_agreeing_ones_do():
-    def filt():
-        pf = ParticleFilter(FilterConfig(particles=400, alpha1=0, alpha2=0, alpha3=0, alpha4=0),
+    def filt(**kw):
+        pf = ParticleFilter(FilterConfig(particles=400, alpha1=0, alpha2=0, alpha3=0, alpha4=0, **kw),
                             rng=np.random.default_rng(3))
         pf.init_tracking(Pose2D(100.0, 100.0, 0.0), PPM)
         return pf
@@ -202,12 +202,17 @@ def test_scattered_wrong_fits_do_not_reset_but_agreeing_ones_do():
         pf.update([hyp(Pose2D(*far, 1.0))], PPM)
         assert pf.injected == 0
     assert np.hypot(*(pf.particles[:, :2].mean(0) - 100.0)) < 0.5 * PPM            # the cloud stayed put
-    pf, injected = filt(), []
-    for k in range(4):                                   # one place, moving 0.1 m per step with the odometry
-        pf.predict(Pose2D(0.1, 0.0, 0.0), PPM)
-        pf.update([hyp(Pose2D(600.0 + 4.0 * (k + 1), 100.0, 0.0))], PPM)
-        injected.append(pf.injected)
-    assert injected == [0, 0, 40, 0]                      # lost_updates = 3 agreeing lost updates, then 10 %
+    def agreeing(step_m, updates=6, **kw):
+        pf, injected = filt(**kw), []
+        for k in range(updates):                          # one place, moving on with the odometry
+            pf.predict(Pose2D(step_m, 0.0, 0.0), PPM)
+            pf.update([hyp(Pose2D(600.0 + step_m * PPM * (k + 1), 100.0, 0.0))], PPM)
+            injected.append(pf.injected)
+        return injected
+    # four agreeing lost updates over at least 0.5 m of travel (0.2 m steps: 0.6 m), then 10 % injected
+    assert agreeing(0.2) == [0, 0, 0, 40, 0, 0]
+    assert agreeing(0.0) == [0] * 6                      # the same look-alike while turning on the spot: no reset
+    assert agreeing(0.1, lost_updates=2, reset_travel_m=0.0)[:2] == [0, 40]     # the two knobs
 
 
 def test_paper_variant_without_injection_does_not_inject():

@@ -20,12 +20,13 @@ i and i+1 (evo's definition, :mod:`fprepro.eval.trajectory`).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
+from fprepro.floorplan.raycast import virtual_ranges
 from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D
 from fprepro.eval.recording import Recording, RouteSpec, record_route
@@ -61,6 +62,11 @@ class Episode:
     scale_track: np.ndarray                # (n,) the method's metres-per-pixel (ours: estimate; AMCL: given)
     rec: Recording
     extra: dict = field(default_factory=dict)
+    snapshots: dict = field(default_factory=dict)     # frame -> (particles (N, 3) px, hypotheses), ours only
+
+    def errors_m(self) -> np.ndarray:
+        """Position error per frame (metres, the evaluator's)."""
+        return np.hypot(*(self.estimates_m()[:, :2] - self.rec.truth.poses_m[:, :2]).T)
 
     def estimates_m(self) -> np.ndarray:
         out = self.estimates_px.copy()
@@ -69,7 +75,7 @@ class Episode:
 
     def summary(self) -> dict:
         est, truth = self.estimates_m(), self.rec.truth.poses_m
-        err = np.hypot(*(est[:, :2] - truth[:, :2]).T)
+        err = self.errors_m()
         final_scale = self.scale_track[-1]
         extra = dict(self.extra)
         if self.rec.truth.kidnap_frame is not None:
@@ -126,9 +132,10 @@ def setup_scene(spec: RouteSpec, encoder: SceneEncoder, config: LocalizerConfig 
 
 
 def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: str = "tracking",
-                variant: str = "kit") -> Episode:
+                variant: str = "kit", snapshot_frames: tuple[int, ...] = ()) -> Episode:
     """The paper's method on a recording (``start``: ``tracking`` from the noisy true pose, or ``global``;
-    ``variant``: the filter of :data:`OURS_VARIANTS`, ``paper`` or ``kit``)."""
+    ``variant``: the filter of :data:`OURS_VARIANTS`, ``paper`` or ``kit``; the particles and hypotheses
+    of ``snapshot_frames`` are kept for figures)."""
     if variant not in OURS_VARIANTS:
         raise FpreproError(f"unknown filter variant {variant!r}; use {' or '.join(OURS_VARIANTS)}")
     rec = setup.rec
@@ -140,15 +147,28 @@ def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: 
         p = start_pose_m(rec, seed)
         s = rec.truth.meters_per_pixel              # the evaluator converts the start into the floorplan frame
         loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
-    poses, scales, accepted = [], [], 0
+    poses, scales, accepted, snaps = [], [], 0, {}
     for i, hyps in enumerate(setup.hypotheses(encoder)):
         out = loc.filter_step(hyps, rec.robot.increment(i))
+        if i in snapshot_frames:
+            snaps[i] = (loc.pf.particles.copy(), list(hyps))
         poses.append(out.pose.as_array())
         scales.append(np.nan if out.estimated_m_per_px is None else out.estimated_m_per_px)
         accepted += bool(hyps)
     return Episode("ours", None, np.array(poses), np.array(scales), rec,
                    {"variant": variant, "start": start, "frames_with_fit": accepted,
-                    "scale_rel_std": loc.scale.relative_std})
+                    "scale_rel_std": loc.scale.relative_std}, snaps)
+
+
+def clutter_free_recording(rec: Recording, plan: Floorplan) -> Recording:
+    """The recording with every raw slice replaced by the floorplan's virtual scan at the true pose (an
+    evaluator-side oracle laser that sees the walls and nothing else): what AMCL would do without furniture."""
+    mpp = rec.truth.meters_per_pixel
+    r = rec.robot
+    clean = virtual_ranges(plan.free, rec.truth.poses_m[:, :2] / mpp, beams=r.slice.shape[1],
+                           max_range=r.max_range / mpp, headings=rec.truth.poses_m[:, 2]) * mpp
+    robot = replace(r, slice=clean.astype(np.float32), slice_hit=clean < 0.999 * r.max_range)
+    return replace(rec, robot=robot)
 
 
 def junctions_px(prepared: PreparedFloorplan) -> np.ndarray:
@@ -192,14 +212,15 @@ def replay_amcl(rec: Recording, plan: Floorplan, s: float, seed: int = 0, li_jun
 
 
 def scene_route(name: str, profile: str = "quick", seed: int = 0, env: Environment | None = None,
-                odometry_scale: float = 1.0, kidnap_at_s: float | None = None) -> RouteSpec:
-    """The declared localization route of a catalogue scene (its prefix in the quick profile)."""
+                kidnap_at_s: float | None = None) -> RouteSpec:
+    """The declared localization route of a catalogue scene (its prefix in the quick profile), with the
+    scene's odometry noise (``odometry_scale``: 3 for the office stand-in)."""
     env = env or load_environment()
     sc = env.scene(name)
     if len(sc.route) < 2:
         raise FpreproError(f"scene {name} declares no localization route (route = [[x, y], ...] in scenes.toml)")
     return RouteSpec(name, sc.source, sc.route, sc.true_meters_per_pixel, sc.clutter, seed,
-                     PROFILE_FRAMES[profile], sc.wall_height, odometry_scale, kidnap_at_s)
+                     PROFILE_FRAMES[profile], sc.wall_height, sc.odometry_scale, kidnap_at_s)
 
 
 def run_method(setup: SceneSetup, method: str, scale: float | None, encoder: SceneEncoder, seed: int = 0,
@@ -216,16 +237,26 @@ def paper_table2() -> dict:
     return json.loads((DATA / "paper_table2.json").read_text())
 
 
-def table2(profile: str = "quick", seeds: int = 1, scenes: tuple[str, ...] | None = None, progress=print) -> dict:
-    """Table II: per row and evaluation scene, ATE and RPE (mean and std over seeds), and the average."""
+def table2(profile: str = "quick", seeds: int = 1, scenes: tuple[str, ...] | None = None, progress=print,
+           standins: bool = True, setups: dict | None = None) -> dict:
+    """Table II: per row and scene, ATE and RPE (mean and std over seeds), the average over the evaluation
+    scenes and, with ``standins``, the simulated stand-in for the paper's real-world routes (the office).
+
+    ``setups`` (optional) maps ``(scene, seed)`` to a :class:`SceneSetup` of this profile; the ones
+    missing are built and added, so a notebook reuses recordings and hypotheses it already has."""
     env = load_environment()
-    scenes = tuple(scenes or env.evaluation_scenes)
+    evaluation = tuple(scenes or env.evaluation_scenes)
+    standin = tuple(env.standin_scenes) if standins and scenes is None else ()
+    scenes = evaluation + standin
     encoder = load_encoder()
+    setups = {} if setups is None else setups
     cells: dict[str, dict[str, list]] = {row[0]: {sc: [] for sc in scenes} for row in TABLE2_ROWS}
     scale_end = {sc: [] for sc in scenes}
     for seed in range(seeds):
         for sc in scenes:
-            setup = setup_scene(scene_route(sc, profile, seed, env), encoder)
+            if (sc, seed) not in setups:
+                setups[sc, seed] = setup_scene(scene_route(sc, profile, seed, env), encoder)
+            setup = setups[sc, seed]
             for row, method, s, variant, _ in TABLE2_ROWS:
                 ep = run_method(setup, method, s, encoder, seed, variant=variant or "kit")
                 cells[row][sc].append(ep.summary())
@@ -233,7 +264,7 @@ def table2(profile: str = "quick", seeds: int = 1, scenes: tuple[str, ...] | Non
                     scale_end[sc].append(ep.summary()["scale_estimate"])
                 progress(f"seed {seed} {sc} {row}: ATE {cells[row][sc][-1]['ate_m']:.3f} m, "
                          f"RPE {cells[row][sc][-1]['rpe_m']:.4f} m ({len(setup.rec.robot)} frames)")
-    table = {"profile": profile, "seeds": seeds, "scenes": list(scenes), "rows": {},
+    table = {"profile": profile, "seeds": seeds, "scenes": list(evaluation), "standins": list(standin), "rows": {},
              "note": "ATE: RMSE of position error, no alignment; RPE: translation RMSE over one frame (0.1 s), "
                      "evo's definition; metres"}
     for row, *_ in TABLE2_ROWS:
@@ -244,31 +275,37 @@ def table2(profile: str = "quick", seeds: int = 1, scenes: tuple[str, ...] | Non
             r[sc] = {"ate_m": float(np.mean(ate)), "rpe_m": float(np.mean(rpe)),
                      "ate_std": float(np.std(ate)), "rpe_std": float(np.std(rpe)),
                      "frames": cells[row][sc][0]["frames"], "route_m": cells[row][sc][0]["route_m"]}
-        r["average"] = {"ate_m": float(np.mean([r[sc]["ate_m"] for sc in scenes])),
-                        "rpe_m": float(np.mean([r[sc]["rpe_m"] for sc in scenes]))}
+        for key, group in (("average", evaluation), ("standin_average", standin)):
+            if group:
+                r[key] = {k: float(np.mean([r[sc][k] for sc in group])) for k in ("ate_m", "rpe_m")}
         table["rows"][row] = r
     table["scale_end"] = {sc: {"estimate": v, "true": env.scene(sc).true_meters_per_pixel} for sc, v in scale_end.items()}
     return table
 
 
 def table2_markdown(table: dict) -> str:
+    """Table II as Markdown: evaluation scenes, their average, then the stand-in columns (paper's in brackets)."""
     paper = paper_table2()
-    scenes = table["scenes"]
-    head = "| method | " + " | ".join(f"{sc} ATE | {sc} RPE" for sc in scenes) + " | avg ATE | avg RPE |"
-    lines = [head, "|---" * (2 * len(scenes) + 3) + "|"]
+    cols = table["scenes"] + ["average"] + table.get("standins", []) + (["standin_average"] if table.get("standins") else [])
+    head = "| method | " + " | ".join(f"{sc} ATE | {sc} RPE" for sc in cols) + " |"
+    lines = [head, "|---" * (2 * len(cols) + 1) + "|"]
     paper_row = {row[0]: row[4] for row in TABLE2_ROWS}
-    for row, cols in table["rows"].items():
+    seeds = table["seeds"]
+    for row, values in table["rows"].items():
         cells = []
-        for sc in scenes + ["average"]:
+        for sc in cols:
             p = paper["rows"].get(paper_row.get(row, row), {}).get(paper["scene_map"].get(sc, sc), {})
             for k in ("ate_m", "rpe_m"):
-                ours = cols[sc][k]
-                ref = p.get(k)
-                cells.append(f"{ours:.3f}" + (f" ({ref:.3f})" if ref is not None else ""))
+                v = values[sc]
+                std = v.get(k.replace("_m", "_std"))
+                text = f"{v[k]:.3f}" + (f" ± {std:.3f}" if seeds > 1 and std is not None else "")
+                cells.append(text + (f" ({p[k]:.3f})" if p.get(k) is not None else ""))
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append(f"Kit's value (paper's value in brackets). Profile {table['profile']}, {table['seeds']} seed(s). "
-                 + table["note"] + ".")
+    lines.append(f"Kit's value (paper's value in brackets; ± the std over seeds). Profile {table['profile']}, "
+                 f"{seeds} seed(s). {table['note']}. The office columns are a simulated stand-in for the paper's "
+                 "real-world routes (a ~77.5 m² generated office, three times the odometry noise), not a "
+                 "real robot.")
     return "\n".join(lines)
 
 

@@ -33,7 +33,7 @@ from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
 from fprepro.sim import driver, lidar, robot, simulation, world
 from fprepro.sim.config import ClutterSpec, Environment, load_environment
-from fprepro.sim.driver import pure_pursuit, route
+from fprepro.sim.driver import PathFollower, route
 from fprepro.sim.simulation import make_simulation
 from fprepro.sim.world import configuration_space
 
@@ -141,11 +141,13 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
         waypoints = drive_path(sim, pixels_to_meters(places[1:], spec.meters_per_pixel), env.robot.radius)
         sim.observe()                                   # frame 0 resets the odometry; it is not recorded
         blocked, kidnap_frame = False, None
+        follower = PathFollower(waypoints, lookahead=DRIVER_LOOKAHEAD_M)
         for frame in range(spec.max_frames):
             if spec.kidnap_at_s is not None and kidnap_frame is None and sim.time >= spec.kidnap_at_s:
-                sim.teleport(kidnap_pose(sim, waypoints))
+                pose, follower.index = kidnap_pose(sim, waypoints, follower.index)
+                sim.teleport(pose)
                 kidnap_frame = frame
-            v, w, done = pure_pursuit(sim.robot.pose, waypoints, lookahead=DRIVER_LOOKAHEAD_M)
+            v, w, done = follower.command(sim.robot.pose)
             if done:
                 break
             # a driver that touched something turns on the spot towards its path before going on
@@ -195,11 +197,12 @@ def _load(path, spec: RouteSpec, key: str) -> Recording:
                      key)
 
 
-def kidnap_pose(sim, path_m: np.ndarray) -> Pose2D:
-    """Where a kidnapping puts the robot: a collision-free point of its own path further on, at least
-    :data:`KIDNAP_MIN_M` away (straight line) and past 40 % of the path left, heading along the path."""
+def kidnap_pose(sim, path_m: np.ndarray, index: int) -> tuple[Pose2D, int]:
+    """Where a kidnapping puts the robot, and its index on the path: a collision-free point of its own
+    path after ``index``, at least :data:`KIDNAP_MIN_M` away (straight line) and past 40 % of the path
+    left, heading along the path."""
     p = np.array([sim.robot.pose.x, sim.robot.pose.y])
-    i = int(np.argmin(np.hypot(*(path_m - p).T)))
+    i = int(index)
     ahead = path_m[i:]
     along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ahead, axis=0).T))])
     far = np.hypot(*(ahead - p).T) >= KIDNAP_MIN_M
@@ -209,7 +212,7 @@ def kidnap_pose(sim, path_m: np.ndarray) -> Pose2D:
         d = ahead[j + 1] - ahead[j]
         pose = Pose2D(float(ahead[j, 0]), float(ahead[j, 1]), float(np.arctan2(d[1], d[0])))
         if not sim.robot.collides(pose):
-            return pose
+            return pose, i + j
     raise FpreproError(f"no kidnapping possible: the route left has no free point {KIDNAP_MIN_M:g} m away; "
                        "choose an earlier --kidnap-at")
 

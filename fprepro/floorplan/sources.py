@@ -3,7 +3,9 @@
 ``open_floorplan(source)`` accepts
 
 - ``hm3d_1`` ... ``hm3d_9`` or ``hm3d:hm3d_N`` -- ir-sim's HM3D-derived maps (hatching filled);
-- ``generated:SEED`` -- a plan of :mod:`fprepro.floorplan.generator`;
+- ``generated:SEED`` -- a plan of :mod:`fprepro.floorplan.generator` (its parameters drawn from the
+  seed), or ``generated:SEED,name=value,...`` with :class:`~fprepro.floorplan.generator.PlanSpec`
+  fields set (pixels; e.g. ``generated:7,height=187,width=310,rooms=5,outside=10``);
 - anything else -- an image file (any OpenCV-readable file, free space bright), relative to
   ``base`` when given and the file is not found as written.
 
@@ -11,15 +13,36 @@ A file that exists wins over a map name, so a user's ``hm3d_1`` file is read as 
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.generator import generated_plans
+from fprepro.floorplan.generator import PlanSpec, generated_plans
 from fprepro.floorplan.hm3d import HM3D_SCENES, load_hm3d
 from fprepro.floorplan.io import Floorplan, load_floorplan
 
 SOURCE_HELP = ("floorplan image (free space bright), hm3d_1 ... hm3d_9 for ir-sim's HM3D-derived maps, "
                "or generated:SEED")
+
+
+def _generated_args(arg: str) -> tuple[int, dict]:
+    """``SEED[,name=value...]`` -> (seed, PlanSpec overrides), every value an integer (booleans 0/1)."""
+    head, *rest = arg.split(",")
+    try:
+        seed = int(head)
+    except ValueError:
+        raise FpreproError(f"generated:SEED needs an integer seed, got {head!r}") from None
+    fields = {f.name: f.type for f in dataclasses.fields(PlanSpec)}
+    overrides = {}
+    for item in rest:
+        name, _, value = item.partition("=")
+        if name not in fields or name == "seed":
+            raise FpreproError(f"generated: unknown plan parameter {name!r}; use {', '.join(f for f in fields if f != 'seed')}")
+        try:
+            overrides[name] = bool(int(value)) if fields[name] in (bool, "bool") else int(value)
+        except ValueError:
+            raise FpreproError(f"generated: {name} needs an integer, got {value!r}") from None
+    return seed, overrides
 
 
 def open_floorplan(source: str, threshold: float | None = None, base: Path | str | None = None) -> Floorplan:
@@ -33,10 +56,8 @@ def open_floorplan(source: str, threshold: float | None = None, base: Path | str
         if threshold is not None:
             raise FpreproError(f"--threshold does not apply to {source} (a shipped map, already binary)")
         if kind == "generated":
-            try:
-                return generated_plans([int(arg)])[0]
-            except ValueError:
-                raise FpreproError(f"generated:SEED needs an integer seed, got {arg!r}") from None
+            seed, overrides = _generated_args(arg)
+            return generated_plans([seed], **overrides)[0]
         return load_hm3d(name)
     if base is not None and (Path(base) / source).exists():
         return load_floorplan(Path(base) / source, threshold)

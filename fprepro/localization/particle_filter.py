@@ -26,8 +26,13 @@ Resampling: low-variance (systematic) resampling when the effective sample
 size ``1 / sum w_i^2`` drops below ``resample_threshold * N``.  No update (and
 no resampling) happens when there is no hypothesis.
 
-Two extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :meth:`SensorConfig.paper`
-(the paper's filter), both on by default and reported beside it:
+Three extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :meth:`SensorConfig.paper`
+(the paper's filter), all on by default and reported beside it:
+
+- **Supported fits feed the scale** (``FilterConfig.scale_from_supported``): once the scale estimate
+  holds ``scale_bootstrap`` (10) values, it takes only the scales of the hypotheses the particle cloud
+  supports (:meth:`ParticleFilter.supported`, within about three standard deviations of it).  A
+  look-alike room at another size, matched again and again, then no longer drags the scale.
 
 - **Outlier floor** (``SensorConfig.outlier_sigmas``, default 3): the log-likelihood of a particle is
   never below that of a lone component ``outlier_sigmas`` standard deviations away.  A frame whose only
@@ -40,9 +45,11 @@ Two extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :meth:
   localization and kidnap recovery.  *Lost* means: the weighted mean of the particles' likelihood,
   relative to the mixture's peak density, is below ``lost_likelihood`` (default ``exp(-9/2)``, a cloud
   on average three standard deviations from every hypothesis) on ``lost_updates`` consecutive
-  updates **whose hypotheses agree with each other** -- each lies within ``outlier_sigmas`` of one of
-  the previous lost update's hypotheses moved on by the odometry since.  Scattered wrong fits never
-  agree from frame to frame, so they never trigger a reset; a kidnapped robot's correct fits do.
+  updates **whose hypotheses agree with each other** -- each lies within ``agree_sigmas`` of one of
+  the previous lost update's hypotheses moved on by the odometry since -- while the robot drove at
+  least ``reset_travel_m``.  Scattered wrong fits never agree from frame to frame, so they never
+  trigger a reset; a kidnapped robot's correct fits do.  The travel keeps a look-alike room that is
+  matched again and again while the robot turns on the spot from taking over.
 
 Everything is vectorised over particles; there is no global state and every
 random draw uses the ``numpy.random.Generator`` passed in.
@@ -247,7 +254,8 @@ class FilterConfig:
     before the first hypothesis, :meth:`ParticleFilter.predict` applies only
     the rotation and diffuses positions by ``trans * prior_pixels_per_meter``.
 
-    ``injection`` (0.1), ``lost_likelihood``, ``lost_updates`` (3): sensor resetting,
+    ``injection`` (0.1), ``lost_likelihood``, ``lost_updates`` (4), ``agree_sigmas``, ``reset_travel_m``
+    (0.5 m): sensor resetting,
     the labelled extension of the module docstring; ``injection=0`` (:meth:`paper`) is the paper.
     """
 
@@ -262,8 +270,11 @@ class FilterConfig:
     prior_pixels_per_meter: float = 20.0
     injection: float = 0.1
     lost_likelihood: float = float(np.exp(-4.5))
-    lost_updates: int = 3
+    lost_updates: int = 4
     agree_sigmas: float = 3.0        # hypotheses of consecutive lost updates agree within this many sigma
+    reset_travel_m: float = 0.5      # ... and the robot drove this far (odometry) while they kept agreeing
+    scale_from_supported: bool = True   # the scale estimate takes only fits the cloud supports ...
+    scale_bootstrap: int = 10           # ... once it holds this many values (every fit feeds it before)
 
     def __post_init__(self):
         if int(self.particles) < 1:
@@ -280,11 +291,12 @@ class FilterConfig:
         if int(self.lost_updates) < 1:
             raise FpreproError(f"FilterConfig.lost_updates must be at least 1, got {self.lost_updates!r}")
         _positive("FilterConfig.agree_sigmas", self.agree_sigmas)
+        _positive("FilterConfig.reset_travel_m", self.reset_travel_m, allow_zero=True)
 
     @classmethod
     def paper(cls, **kw) -> "FilterConfig":
-        """The paper's filter: no sensor resetting."""
-        return cls(injection=0.0, **kw)
+        """The paper's filter: no sensor resetting; every accepted fit feeds the scale estimate."""
+        return cls(injection=0.0, scale_from_supported=False, **kw)
 
 
 def low_variance_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -337,6 +349,7 @@ class ParticleFilter:
         self.lost_count = 0
         self.injected = 0            # particles injected by the last update
         self._agreeing: np.ndarray | None = None   # (M, 3) px: hypotheses of the last lost update, moved on
+        self._streak_m = 0.0                        # odometry travel since the agreeing lost updates began
 
     # -- state
     @property
@@ -359,6 +372,7 @@ class ParticleFilter:
         self.log_weights = np.full(len(particles), -np.log(len(particles)))
         self.lost_count = 0
         self._agreeing = None
+        self._streak_m = 0.0
 
     # -- initialisation
     def init_tracking(self, pose_px: Pose2D, pixels_per_meter_guess: float | None = None) -> None:
@@ -421,6 +435,7 @@ class ParticleFilter:
         _move(p, r1, t * ppm, r2)
         if self._agreeing is not None:                  # the lost update's hypotheses ride along, noise-free
             _move(self._agreeing, rot1, trans * pixels_per_meter, rot2)
+            self._streak_m += trans
 
     # -- measurement
     def _spread(self, ppm: float) -> np.ndarray:
@@ -440,7 +455,7 @@ class ParticleFilter:
     def _track_lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float) -> None:
         """Count consecutive lost updates whose hypotheses agree (module docstring)."""
         if not self._lost(hypotheses, ppm):
-            self.lost_count, self._agreeing = 0, None
+            self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0
             return
         mu = _pose_rows(hypotheses)
         agree = np.zeros(len(mu), bool)
@@ -452,7 +467,7 @@ class ParticleFilter:
         if agree.any():
             self.lost_count, self._agreeing = self.lost_count + 1, mu[agree]
         else:
-            self.lost_count, self._agreeing = 1, mu
+            self.lost_count, self._agreeing, self._streak_m = 1, mu, 0.0
 
     def _inject(self, means: np.ndarray, hypotheses: Sequence[PoseHypothesis], ppm: float,
                 log_lik: np.ndarray) -> None:
@@ -483,9 +498,9 @@ class ParticleFilter:
         if self.config.injection > 0:
             ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
             self._track_lost(hypotheses, ppm)
-            if self.lost_count >= self.config.lost_updates:
+            if self.lost_count >= self.config.lost_updates and self._streak_m >= self.config.reset_travel_m:
                 self._inject(self._agreeing, hypotheses, ppm, log_lik)
-                self.lost_count, self._agreeing = 0, None
+                self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0
         lw = self.log_weights + log_lik
         total = logsumexp(lw)
         if not np.isfinite(total):            # every particle impossible: keep the prior weights
@@ -517,6 +532,22 @@ class ParticleFilter:
         rel = scale.relative_std
         rel = 0.0 if rel is None else min(rel, 0.5)
         self.predict(delta_m, scale.value, rel)
-        scale.update(hypotheses)
+        if self.config.scale_from_supported and scale.count >= self.config.scale_bootstrap:
+            scale.update(self.supported(hypotheses, scale.value))
+        else:
+            scale.update(hypotheses)
         self.update(hypotheses, scale.value)
         return self.estimate()
+
+    def supported(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None) -> list[PoseHypothesis]:
+        """The hypotheses the particle cloud supports: each one's Gaussian, averaged over the weighted
+        particles and relative to its peak, at least ``lost_likelihood`` (within ~3 sigma of the cloud)."""
+        self._check_ready()
+        if not hypotheses:
+            return []
+        ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
+        d = self.particles[:, None, :] - _pose_rows(hypotheses)[None, :, :]
+        d[..., 2] = wrap_residual(d[..., 2])
+        maha = np.sum((d / self._spread(ppm)) ** 2, axis=-1)                       # (N, K)
+        rel = logsumexp(self.log_weights[:, None] - 0.5 * maha, axis=0)            # (K,) log mean of exp(-maha/2)
+        return [h for h, r in zip(hypotheses, rel) if r >= np.log(self.config.lost_likelihood)]

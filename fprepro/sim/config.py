@@ -72,6 +72,8 @@ class SceneSpec:
     route: tuple[tuple[float, float], ...] = ()   # places a localization route visits, floorplan pixels
     evaluation: bool = False
     paper_scene: int | None = None
+    standin: str | None = None        # the paper's real-world column this scene stands in for (Table II)
+    odometry_scale: float = 1.0       # multiplies the odometry noise alphas on this scene's routes
 
 
 @dataclass(frozen=True)
@@ -93,6 +95,11 @@ class Environment:
     @property
     def evaluation_scenes(self) -> list[str]:
         return [n for n, s in self.scenes.items() if s.evaluation]
+
+    @property
+    def standin_scenes(self) -> list[str]:
+        """Simulated stand-ins for the paper's real-world routes (Table II's right-hand columns)."""
+        return [n for n, s in self.scenes.items() if s.standin]
 
 
 def _typed(cls, table: dict, where: str):
@@ -132,7 +139,14 @@ def _kinds(table: dict) -> tuple[FurnitureKind, ...]:
 
 SCENE_KEYS = {"source", "true_meters_per_pixel", "wall_height", "ceiling", "clutter_seed", "clutter_density",
               "clutter_tall_fraction", "clutter_wall_gap", "clutter_attempts", "start_poses", "evaluation",
-              "paper_scene", "route"}
+              "paper_scene", "route", "standin", "odometry_scale"}
+
+
+def _odometry_scale(value, where: str) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise FpreproError(f"{where}: odometry_scale must be a positive number, got {value!r}")
+    return v
 
 
 def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpec:
@@ -153,7 +167,8 @@ def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpe
     route = tuple((float(x), float(y)) for x, y in t.get("route", []))
     return SceneSpec(name, str(t["source"]), check_scale(t["true_meters_per_pixel"]),
                      float(merged.get("wall_height", 2.6)), bool(merged.get("ceiling", True)), c, poses,
-                     route, bool(t.get("evaluation", False)), t.get("paper_scene"))
+                     route, bool(t.get("evaluation", False)), t.get("paper_scene"), t.get("standin"),
+                     _odometry_scale(t.get("odometry_scale", 1.0), where))
 
 
 def load_environment(root: Path | str = ENVIRONMENT) -> Environment:

@@ -3,12 +3,15 @@
 Simulator side, like a teleoperator who can see the world: :func:`route` finds a
 collision-free path between two world points on the true free space with
 clutter (Dijkstra over the configuration-space cells, cost growing near
-obstacles so the path keeps to the middle), and :func:`pure_pursuit` turns the
-true pose and the path into ``(v, omega)`` commands.  Navigation proper
+obstacles so the path keeps to the middle), and :func:`pure_pursuit` (or
+:class:`PathFollower`, for routes that pass a place twice) turns the true pose
+and the path into ``(v, omega)`` commands.  Navigation proper
 (III-E) is robot-side and lives elsewhere; this only moves the robot so that
 perception has something to see.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
@@ -40,9 +43,17 @@ def route(world: World, start_m: tuple[float, float], goal_m: tuple[float, float
     return np.vstack([xy[keep], xy[-1:]])
 
 
+def _steer(pose: Pose2D, target: np.ndarray, v_max: float, omega_max: float) -> tuple[float, float]:
+    """``(v, omega)`` towards ``target``: turn in proportion to the bearing, slow down when it is large."""
+    err = float(wrap_angle(np.arctan2(target[1] - pose.y, target[0] - pose.x) - pose.theta))
+    omega = float(np.clip(2.0 * err, -omega_max, omega_max))
+    return v_max * max(0.0, np.cos(err)) ** 2, omega
+
+
 def pure_pursuit(pose: Pose2D, path: np.ndarray, lookahead: float = 0.6, v_max: float = 0.5,
                  omega_max: float = 1.2) -> tuple[float, float, bool]:
-    """``(v, omega, done)`` that steer ``pose`` along ``path`` towards its end."""
+    """``(v, omega, done)`` that steer ``pose`` along ``path`` towards its end (stateless: for paths that
+    do not pass the same place twice; :class:`PathFollower` for those that do)."""
     p = np.array([pose.x, pose.y])
     dist = np.hypot(*(path - p).T)
     if dist[-1] < 0.15:
@@ -50,7 +61,42 @@ def pure_pursuit(pose: Pose2D, path: np.ndarray, lookahead: float = 0.6, v_max: 
     i = int(np.argmin(dist))
     ahead = np.flatnonzero((dist >= lookahead) & (np.arange(len(path)) > i))
     target = path[ahead[0]] if ahead.size else path[-1]
-    err = float(wrap_angle(np.arctan2(target[1] - p[1], target[0] - p[0]) - pose.theta))
-    omega = float(np.clip(2.0 * err, -omega_max, omega_max))
-    v = v_max * max(0.0, np.cos(err)) ** 2
-    return v, omega, False
+    return (*_steer(pose, target, v_max, omega_max), False)
+
+
+@dataclass
+class PathFollower:
+    """Pure pursuit that remembers how far along ``path`` (world metres) it is.
+
+    The nearest path point is searched only from the last one to ``window_m`` further along, so a route
+    that comes back through the same corridor is followed in order instead of flipping between its two
+    passes (which a stateless nearest-point search does, leaving the robot turning on the spot).
+    """
+
+    path: np.ndarray
+    lookahead: float = 0.6
+    v_max: float = 0.5
+    omega_max: float = 1.2
+    window_m: float = 1.5
+    index: int = 0
+
+    def __post_init__(self):
+        self.path = np.asarray(self.path, float).reshape(-1, 2)
+        if len(self.path) == 0:
+            raise FpreproError("PathFollower needs a path with at least one point")
+        self._along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(self.path, axis=0).T))]
+
+    def command(self, pose: Pose2D) -> tuple[float, float, bool]:
+        """``(v, omega, done)`` for the current true pose."""
+        p = np.array([pose.x, pose.y])
+        if self.index >= len(self.path) - 1 and np.hypot(*(self.path[-1] - p)) < 0.15:
+            return 0.0, 0.0, True
+        stop = int(np.searchsorted(self._along, self._along[self.index] + self.window_m, side="right"))
+        seg = self.path[self.index:max(stop, self.index + 1)]
+        self.index += int(np.argmin(np.hypot(*(seg - p).T)))
+        if self.index >= len(self.path) - 1 and np.hypot(*(self.path[-1] - p)) < 0.15:
+            return 0.0, 0.0, True
+        dist = np.hypot(*(self.path[self.index:] - p).T)
+        ahead = np.flatnonzero(dist >= self.lookahead)
+        target = self.path[self.index + ahead[0]] if ahead.size else self.path[-1]
+        return (*_steer(pose, target, self.v_max, self.omega_max), False)

@@ -1,0 +1,98 @@
+"""Figures of paper III-C.3 and IV-B.2: Fig. 11 (trajectories over the plan), particle clouds, scale tracks.
+
+Evaluator side: every figure here draws the true trajectory beside the estimates, so it lives in ``eval``.
+Trajectories are drawn in floorplan pixels (x = column, y = row), as every method reports them.
+"""
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from fprepro.eval.localization import Episode
+
+COLOURS = {"AMCL (s=1.0)": "tab:blue", "AMCL (s=0.5)": "tab:orange", "Li et al. (s=0.5)": "tab:brown",
+           "AMCL (s=2.0)": "tab:purple", "Li et al. (s=2.0)": "tab:pink", "Ours": "tab:red"}
+
+
+def _plan(ax, free: np.ndarray, xy_px: np.ndarray, margin: float = 40.0) -> None:
+    ax.imshow(free, cmap="gray", vmin=0, vmax=1.6)
+    lo, hi = xy_px.min(0) - margin, xy_px.max(0) + margin
+    ax.set_xlim(max(lo[0], 0), min(hi[0], free.shape[1]))
+    ax.set_ylim(min(hi[1], free.shape[0]), max(lo[1], 0))
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def truth_px(ep: Episode) -> np.ndarray:
+    return ep.rec.truth.poses_m[:, :2] / ep.rec.truth.meters_per_pixel
+
+
+def draw_trajectories(free: np.ndarray, episodes: dict[str, Episode], title: str = ""):
+    """Fig. 11: every method's trajectory over the plan, the truth in black; circles start, crosses end."""
+    first = next(iter(episodes.values()))
+    truth = truth_px(first)
+    fig, ax = plt.subplots(figsize=(9, 8))
+    _plan(ax, free, truth)
+    ax.plot(*truth.T, "k-", lw=2.5, label="ground truth")
+    ax.plot(*truth[0], "ko", ms=9)
+    ax.plot(*truth[-1], "kX", ms=12)
+    for label, ep in episodes.items():
+        xy = ep.estimates_px[:, :2]
+        c = COLOURS.get(label.split(" (kit")[0].split(" (paper")[0], None)
+        ax.plot(*xy.T, "-", lw=1.2, color=c, label=f"{label}: ATE {ep.summary()['ate_m']:.2f} m")
+        ax.plot(*xy[-1], "X", ms=10, color=c)
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def draw_particles(free: np.ndarray, ep: Episode, title: str = ""):
+    """The particle cloud (grey), the accepted hypotheses (red) and the truth (green) at ours' snapshots."""
+    frames = sorted(ep.snapshots)
+    fig, axes = plt.subplots(1, len(frames), figsize=(4.2 * len(frames), 4.4))
+    truth = truth_px(ep)
+    for ax, f in zip(np.atleast_1d(axes), frames):
+        particles, hyps = ep.snapshots[f]
+        _plan(ax, free, np.vstack([truth[f:f + 1], particles[:, :2]]), margin=30.0)
+        ax.plot(*particles[:, :2].T, ".", ms=1.5, color="0.35", alpha=0.5)
+        for h in hyps:
+            ax.plot(h.pose.x, h.pose.y, "r+", ms=10, mew=2)
+        ax.plot(*truth[f], "o", ms=8, mfc="none", mec="tab:green", mew=2)
+        ax.set_title(f"frame {f}: {len(hyps)} accepted fit(s)", fontsize=9)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def draw_scale_tracks(episodes: dict[str, Episode], tolerance: float = 0.05):
+    """The robot's scale estimate over time, relative to the truth it was never told, per scene."""
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    for name, ep in episodes.items():
+        rel = ep.scale_track / ep.rec.truth.meters_per_pixel
+        ax.plot(ep.rec.robot.stamps, rel, label=f"{name}: end {100 * (rel[-1] - 1):+.1f} %")
+    ax.axhline(1.0, color="k", lw=1)
+    ax.axhspan(1 - tolerance, 1 + tolerance, color="tab:green", alpha=0.12, label=f"±{100 * tolerance:.0f} %")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("estimated / true m per px")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def draw_errors(episodes: dict[str, Episode], tolerance_m: float = 0.5, mark_frame: int | None = None,
+                title: str = ""):
+    """Position error over time per method (log scale), the recovery tolerance and an event (a kidnapping)."""
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    for label, ep in episodes.items():
+        ax.semilogy(ep.rec.robot.stamps, np.maximum(ep.errors_m(), 1e-3), label=label)
+    ax.axhline(tolerance_m, color="k", ls="--", lw=1, label=f"{tolerance_m} m")
+    if mark_frame is not None:
+        first = next(iter(episodes.values()))
+        ax.axvline(first.rec.robot.stamps[mark_frame], color="tab:red", lw=1, label="kidnapped")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("position error (m)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
