@@ -29,10 +29,14 @@ no resampling) happens when there is no hypothesis.
 Three extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :meth:`SensorConfig.paper`
 (the paper's filter), all on by default and reported beside it:
 
-- **Supported fits feed the scale** (``FilterConfig.scale_from_supported``): once the scale estimate
-  holds ``scale_bootstrap`` (10) values, it takes only the scales of the hypotheses the particle cloud
-  supports (:meth:`ParticleFilter.supported`, within about three standard deviations of it).  A
-  look-alike room at another size, matched again and again, then no longer drags the scale.
+- **Supported fits feed the scale, and the scale gates the fits** (``FilterConfig.scale_from_supported``,
+  ``scale_gate``): the scale estimate takes only the scales of the hypotheses the particle cloud
+  supports (:meth:`ParticleFilter.supported`, within about three standard deviations of it) -- once it
+  has a first value (before, the cloud cannot follow the robot's motion and every fit feeds it) when
+  tracking from a known pose, after the first supported fit when started globally.  Once it holds ``scale_bootstrap`` (10) values, a fit whose scale is more than
+  ``scale_gate`` (10 %) from the estimate is ignored altogether: a room that looks like this one at
+  another size (matched again and again in an office of similar rooms) cannot pull the scale or, through
+  sensor resetting, the pose.  Correct fits are within a few per cent (notebook 05).
 
 - **Outlier floor** (``SensorConfig.outlier_sigmas``, default 3): the log-likelihood of a particle is
   never below that of a lone component ``outlier_sigmas`` standard deviations away.  A frame whose only
@@ -273,8 +277,9 @@ class FilterConfig:
     lost_updates: int = 4
     agree_sigmas: float = 3.0        # hypotheses of consecutive lost updates agree within this many sigma
     reset_travel_m: float = 0.5      # ... and the robot drove this far (odometry) while they kept agreeing
-    scale_from_supported: bool = True   # the scale estimate takes only fits the cloud supports ...
-    scale_bootstrap: int = 10           # ... once it holds this many values (every fit feeds it before)
+    scale_from_supported: bool = True   # the scale estimate takes only fits the cloud supports
+    scale_bootstrap: int = 10           # scale values before the scale gate applies
+    scale_gate: float | None = 0.10     # then fits whose scale is this far (relative) from the estimate are ignored
 
     def __post_init__(self):
         if int(self.particles) < 1:
@@ -292,11 +297,15 @@ class FilterConfig:
             raise FpreproError(f"FilterConfig.lost_updates must be at least 1, got {self.lost_updates!r}")
         _positive("FilterConfig.agree_sigmas", self.agree_sigmas)
         _positive("FilterConfig.reset_travel_m", self.reset_travel_m, allow_zero=True)
+        if self.scale_gate is not None:
+            _positive("FilterConfig.scale_gate", self.scale_gate)
+        if int(self.scale_bootstrap) < 1:
+            raise FpreproError(f"FilterConfig.scale_bootstrap must be at least 1, got {self.scale_bootstrap!r}")
 
     @classmethod
     def paper(cls, **kw) -> "FilterConfig":
-        """The paper's filter: no sensor resetting; every accepted fit feeds the scale estimate."""
-        return cls(injection=0.0, scale_from_supported=False, **kw)
+        """The paper's filter: no sensor resetting, no scale gate; every accepted fit feeds the scale estimate."""
+        return cls(injection=0.0, scale_from_supported=False, scale_gate=None, **kw)
 
 
 def low_variance_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -350,6 +359,7 @@ class ParticleFilter:
         self.injected = 0            # particles injected by the last update
         self._agreeing: np.ndarray | None = None   # (M, 3) px: hypotheses of the last lost update, moved on
         self._streak_m = 0.0                        # odometry travel since the agreeing lost updates began
+        self._anchored = False                      # the cloud has supported a fit (a tracking start is anchored)
 
     # -- state
     @property
@@ -382,6 +392,7 @@ class ParticleFilter:
             _positive("pixels_per_meter_guess", pixels_per_meter_guess)
         sd = np.array([c.init_sigma_xy_m * ppm, c.init_sigma_xy_m * ppm, c.init_sigma_theta])
         self._set(pose_px.as_array() + self.rng.normal(size=(c.particles, 3)) * sd)
+        self._anchored = True
 
     def init_global(self, free: np.ndarray, n: int | None = None) -> None:
         """Particles uniform over the free cells of an ``(H, W)`` bool mask, headings uniform."""
@@ -398,6 +409,7 @@ class ParticleFilter:
         u = self.rng.uniform(size=(n, 2))
         theta = self.rng.uniform(-np.pi, np.pi, size=n)
         self._set(np.stack([cols[pick] + u[:, 0], rows[pick] + u[:, 1], theta], axis=1))
+        self._anchored = False
 
     # -- motion
     def predict(self, delta_m: Pose2D, pixels_per_meter: float | None, scale_rel_std: float = 0.0) -> None:
@@ -532,11 +544,18 @@ class ParticleFilter:
         rel = scale.relative_std
         rel = 0.0 if rel is None else min(rel, 0.5)
         self.predict(delta_m, scale.value, rel)
-        if self.config.scale_from_supported and scale.count >= self.config.scale_bootstrap:
-            scale.update(self.supported(hypotheses, scale.value))
+        c = self.config
+        hyps = list(hypotheses)
+        if c.scale_gate is not None and scale.value is not None and scale.count >= c.scale_bootstrap:
+            hyps = [h for h in hyps if abs(np.log(h.pixels_per_meter / scale.value)) <= np.log1p(c.scale_gate)]
+        if c.scale_from_supported and hyps:
+            supported = self.supported(hyps, scale.value)
+            self._anchored = self._anchored or bool(supported)
+            # no scale yet: the cloud cannot follow the robot, so it cannot judge fits; every fit feeds it
+            scale.update(supported if self._anchored and scale.value is not None else hyps)
         else:
-            scale.update(hypotheses)
-        self.update(hypotheses, scale.value)
+            scale.update(hyps)
+        self.update(hyps, scale.value)
         return self.estimate()
 
     def supported(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None) -> list[PoseHypothesis]:
