@@ -127,3 +127,17 @@ def compose_pose(pose: Pose2D, delta: Pose2D) -> Pose2D:
 def relative_pose(a: Pose2D, b: Pose2D) -> Pose2D:
     """``a ⊖ b``: the motion ``d`` with ``b ⊕ d = a``."""
     return Similarity2D(1.0, b.theta, (b.x, b.y)).inverse().apply_pose(a)
+
+
+def odometry_to_floorplan(odom_pose_m: Pose2D, floorplan_pose_px: Pose2D, pixels_per_meter: float) -> Similarity2D:
+    """The similarity that maps odometry-frame metres to floorplan pixels, from the robot's pose in both
+    frames at the same instant and the scale (the robot's estimate, or the evaluator's truth):
+    ``p_fp = s R(theta_f - theta_o) p_odom + (t_fp - s R(theta_f - theta_o) t_odom)`` (paper III-D.2)."""
+    s = float(pixels_per_meter)
+    if not np.isfinite(s) or s <= 0:
+        raise FpreproError(f"pixels per metre must be a positive number, got {pixels_per_meter!r}")
+    rot = float(wrap_angle(floorplan_pose_px.theta - odom_pose_m.theta))
+    c, si = np.cos(rot), np.sin(rot)
+    t = np.array([floorplan_pose_px.x, floorplan_pose_px.y]) - s * np.array(
+        [c * odom_pose_m.x - si * odom_pose_m.y, si * odom_pose_m.x + c * odom_pose_m.y])
+    return Similarity2D(s, rot, (float(t[0]), float(t[1])))

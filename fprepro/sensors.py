@@ -80,6 +80,17 @@ class PerceptionSpec:
 
 
 @dataclass(frozen=True)
+class NavigationSpec:
+    """Robot-side settings of III-D / III-E (metres, seconds); distances in metres are converted to
+    floorplan pixels with the robot's scale estimate, never with the true scale."""
+
+    d_min: float = 0.5                 # a waypoint this close to an existing one is merged into it (m)
+    floorplan_weight: float = 10.0     # w^f: cost and heuristic factor on entering a floorplan node
+    replan_period: float = 2.0         # global replanning every T seconds (and when the next node is a floorplan node)
+    goal_tolerance: float = 0.4        # the robot stops this close to its goal (m): two robot radii
+
+
+@dataclass(frozen=True)
 class PointCloud:
     """LiDAR returns in the sensor frame: ``points (N, 3)`` metres, ``ring (N,)``, ``azimuth (N,)`` step index."""
 

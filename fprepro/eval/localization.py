@@ -49,7 +49,10 @@ TABLE2_ROWS = (("AMCL (s=1.0)", "amcl", 1.0, None, "AMCL (s=1.0)"), ("AMCL (s=0.
                ("Li et al. (s=0.5)", "li", 0.5, None, "Li et al. (s=0.5)"),
                ("AMCL (s=2.0)", "amcl", 2.0, None, "AMCL (s=2.0)"), ("Li et al. (s=2.0)", "li", 2.0, None, "Li et al. (s=2.0)"),
                ("Ours (paper's filter)", "ours", None, "paper", "Ours"),
-               ("Ours (kit: outlier floor + sensor resetting)", "ours", None, "kit", "Ours"))
+               ("Ours (kit: outlier floor + sensor resetting)", "ours", None, "kit", "Ours"),
+               ("AMCL (s=1.0), clutter-free laser [diagnostic]", "amcl-clean", 1.0, None, None))
+# the diagnostic row: AMCL on the floorplan's own virtual scan at the true pose instead of the raw slice
+# (an evaluator-side oracle laser that sees no furniture), to show what the furniture costs AMCL
 
 
 @dataclass
@@ -230,6 +233,8 @@ def run_method(setup: SceneSetup, method: str, scale: float | None, encoder: Sce
     if method in ("amcl", "li"):
         return replay_amcl(setup.rec, setup.plan, scale, seed, junctions_px(setup.prepared) if method == "li" else None,
                            amcl, start)
+    if method == "amcl-clean":                  # evaluator-side diagnostic, not a method a robot could run
+        return replay_amcl(clutter_free_recording(setup.rec, setup.plan), setup.plan, scale, seed, None, amcl, start)
     raise FpreproError(f"unknown method {method!r}; use ours, amcl or li")
 
 
@@ -294,7 +299,7 @@ def table2_markdown(table: dict) -> str:
     for row, values in table["rows"].items():
         cells = []
         for sc in cols:
-            p = paper["rows"].get(paper_row.get(row, row), {}).get(paper["scene_map"].get(sc, sc), {})
+            p = paper["rows"].get(paper_row.get(row, row) or "", {}).get(paper["scene_map"].get(sc, sc), {})
             for k in ("ate_m", "rpe_m"):
                 v = values[sc]
                 std = v.get(k.replace("_m", "_std"))

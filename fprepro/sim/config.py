@@ -21,7 +21,7 @@ from fprepro.floorplan.io import Floorplan
 from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, check_scale
 from fprepro.paths import ENVIRONMENT, REPO
-from fprepro.sensors import LidarSpec, PerceptionSpec, RobotSpec
+from fprepro.sensors import LidarSpec, NavigationSpec, PerceptionSpec, RobotSpec
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,7 @@ class Environment:
     perception: PerceptionSpec
     scenes: dict[str, SceneSpec]
     default_clutter: ClutterSpec
+    navigation: NavigationSpec = NavigationSpec()
 
     def scene(self, name: str) -> SceneSpec:
         if name not in self.scenes:
@@ -187,7 +188,7 @@ def load_environment(root: Path | str = ENVIRONMENT) -> Environment:
                       _typed(LidarSpec, r.get("lidar", {}), "robot.toml [lidar]"),
                       _typed(OdometryNoise, r.get("odometry", {}), "robot.toml [odometry]"),
                       _typed(PerceptionSpec, r.get("perception", {}), "robot.toml [perception]"),
-                      scenes, clutter)
+                      scenes, clutter, _typed(NavigationSpec, r.get("navigation", {}), "robot.toml [navigation]"))
     check_environment(env)
     return env
 

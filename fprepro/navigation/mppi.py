@@ -1,0 +1,282 @@
+"""MPPI local planner for a unicycle robot (paper III-E; the navigation experiments of IV-C).
+
+Paper III-E hands the global path planned on the hierarchical graph to a low-level planner for
+obstacle avoidance, and IV-C says which one: every compared method (ours, SLAM + A*, floorplan grid
++ A*, floorplan nodes only) follows its global path with the same Model Predictive Path Integral
+(MPPI) controller [24].  This module is that shared local planner, in numpy.
+
+One :meth:`Mppi.command` call (Williams et al., "Information theoretic MPC", 2017):
+
+1. **Sample** ``K`` control sequences ``v_k = u + eps_k`` around the nominal sequence ``u``
+   (``T`` steps of ``(v, omega)``), ``eps ~ N(0, diag(noise_v^2, noise_w^2))``, clipped to the
+   limits (the clipped difference is the noise used below).  Sample 0 is the nominal itself.
+2. **Roll out** the unicycle model from the current pose, for all samples at once (:func:`rollout`):
+   ``x += v cos(theta) dt, y += v sin(theta) dt, theta += omega dt``.
+3. **Score** each rollout ``S_k = path + progress + obstacle + control``:
+
+   - *path tracking* -- ``path_weight`` times the mean, over the ``T`` rolled-out states, of the
+     distance to the nearest point of the global path densified to 5 cm (``scipy.spatial.cKDTree``);
+   - *progress* -- ``progress_weight`` times the distance from the terminal state to the path point
+     ``lookahead_m`` ahead (along the path) of the path point nearest the current pose, or to the
+     path's end when that is closer;
+   - *obstacle* -- per state, ``collision_cost`` where the clearance ``d`` (distance to the nearest
+     occupied cell, :class:`ObstacleField`) is below ``robot_radius``, ``obstacle_weight *
+     (inflation_m - (d - robot_radius)) / inflation_m`` inside the inflation band, zero beyond;
+     averaged over the ``T`` states (a single colliding state still costs ``collision_cost / T``,
+     far above everything else);
+   - *control* -- ``gamma * sum_t u_t^T Sigma^-1 eps_t``, the MPPI control (importance-sampling)
+     term, summed over the steps.
+
+   The path-tracking term pulls towards the global *path*, not only towards the goal: a cost on the
+   distance to the goal alone stalls the robot in front of furniture that stands between it and the
+   goal (every way round first increases the distance), while the global path already goes round it.
+4. **Weight** ``w_k = exp(-(S_k - min S) / lambda)``, normalised (``lambda`` = ``temperature``), and
+   **update** ``u <- u + sum_k w_k eps_k``.  As in nav2's MPPI controller, the control cost has its
+   own weight ``gamma``, separate from the temperature ``lambda`` (in the original derivation both
+   are ``lambda``), so the weights can be made sharp without the control term dominating the costs.
+5. **Command** ``u_0`` (clipped), then **warm start**: shift ``u`` by one step (the last step is
+   repeated) for the next call.
+
+Everything is vectorised over the samples; no global state, every draw comes from the
+``numpy.random.Generator`` given to :class:`Mppi`.  Units: metres, seconds, radians.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from scipy.spatial import cKDTree
+
+from fprepro.errors import FpreproError
+
+OFF_GRID_DISTANCE = 10.0        # metres: the clearance of a point off the obstacle grid (treated as far)
+PATH_SPACING = 0.05             # metres between the points of the densified global path
+
+
+@dataclass(frozen=True)
+class MppiConfig:
+    """MPPI parameters (metres, seconds, radians); see the module docstring for the cost terms."""
+
+    samples: int = 256              # K, sampled control sequences per command
+    horizon: int = 25               # T, steps per rollout
+    dt: float = 0.1                 # s per step
+    temperature: float = 0.3        # lambda of the weights exp(-(S - min S) / lambda)
+    gamma: float = 0.05             # weight of the control cost, separate from the temperature
+    noise_v: float = 0.25           # m/s, standard deviation of the sampled linear velocity
+    noise_w: float = 0.6            # rad/s, standard deviation of the sampled angular velocity
+    v_max: float = 0.5              # m/s
+    v_min: float = 0.0              # m/s (0: the robot never drives backwards)
+    w_max: float = 1.2              # rad/s, |omega| <= w_max
+    path_weight: float = 5.0        # per metre of mean distance to the global path
+    progress_weight: float = 3.0    # per metre from the terminal state to the lookahead point
+    obstacle_weight: float = 20.0   # cost at the inner edge of the inflation band
+    collision_cost: float = 1e4     # cost of a state closer than robot_radius to an obstacle
+    inflation_m: float = 0.25       # width of the inflation band beyond robot_radius
+    robot_radius: float = 0.2       # m
+    lookahead_m: float = 1.0        # m along the path ahead of the pose's nearest path point
+
+    def __post_init__(self):
+        checks = [
+            ("samples", self.samples >= 1 and self.samples == int(self.samples), "an integer >= 1"),
+            ("horizon", self.horizon >= 1 and self.horizon == int(self.horizon), "an integer >= 1"),
+            ("dt", self.dt > 0, "> 0 seconds"),
+            ("temperature", self.temperature > 0, "> 0"),
+            ("gamma", self.gamma >= 0, ">= 0"),
+            ("noise_v", self.noise_v >= 0, ">= 0 m/s"),
+            ("noise_w", self.noise_w >= 0, ">= 0 rad/s"),
+            ("v_min", self.v_min <= self.v_max, f"<= v_max ({self.v_max})"),
+            ("w_max", self.w_max > 0, "> 0 rad/s"),
+            ("path_weight", self.path_weight >= 0, ">= 0"),
+            ("progress_weight", self.progress_weight >= 0, ">= 0"),
+            ("obstacle_weight", self.obstacle_weight >= 0, ">= 0"),
+            ("collision_cost", self.collision_cost >= 0, ">= 0"),
+            ("inflation_m", self.inflation_m > 0, "> 0 m"),
+            ("robot_radius", self.robot_radius > 0, "> 0 m"),
+            ("lookahead_m", self.lookahead_m >= 0, ">= 0 m"),
+        ]
+        for name, ok, allowed in checks:
+            value = getattr(self, name)
+            if not np.isfinite(value) or not ok:
+                raise FpreproError(f"MppiConfig.{name} = {value!r} is not allowed; it must be {allowed}.")
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """Standard deviations ``(noise_v, noise_w)`` of the sampled controls."""
+        return np.array([self.noise_v, self.noise_w])
+
+
+@dataclass
+class ObstacleField:
+    """Clearance (m) to the nearest occupied cell of a bool grid ``occupied[row, col]`` (row = y, col = x).
+
+    ``origin`` is the ``(x, y)`` in metres of the lower corner of cell ``(0, 0)`` and ``cell`` the cell
+    size in metres; cell ``(row, col)`` covers ``[ox + col*cell, ox + (col+1)*cell) x [oy + row*cell, ...)``.
+    The clearance of a cell is ``distance_transform_edt(~occupied) * cell`` (cell centre to the nearest
+    occupied cell's centre; 0 on occupied cells); points off the grid are far (``OFF_GRID_DISTANCE``).
+    """
+
+    occupied: np.ndarray
+    origin: tuple[float, float] = (0.0, 0.0)
+    cell: float = 0.05
+    clearance: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        occ = np.asarray(self.occupied)
+        if occ.ndim != 2 or occ.size == 0 or occ.dtype != bool:
+            raise FpreproError(f"ObstacleField.occupied must be a non-empty 2-D bool grid, got "
+                               f"{occ.dtype} of shape {occ.shape}.")
+        if not (np.isfinite(self.cell) and self.cell > 0):
+            raise FpreproError(f"ObstacleField.cell = {self.cell!r} is not allowed; it must be > 0 metres.")
+        self.occupied = occ
+        self.origin = (float(self.origin[0]), float(self.origin[1]))
+        if occ.any():
+            self.clearance = distance_transform_edt(~occ) * float(self.cell)
+        else:
+            self.clearance = np.full(occ.shape, OFF_GRID_DISTANCE)
+
+    @classmethod
+    def empty(cls) -> "ObstacleField":
+        """A field with no obstacles: every point is far."""
+        return cls(np.zeros((1, 1), dtype=bool))
+
+    def distance(self, points) -> np.ndarray:
+        """Clearance (m) at ``points`` (``(..., 2)`` metres, x then y), by nearest-cell lookup."""
+        p = np.asarray(points, dtype=float)
+        col = np.floor((p[..., 0] - self.origin[0]) / self.cell)
+        row = np.floor((p[..., 1] - self.origin[1]) / self.cell)
+        rows, cols = self.clearance.shape
+        inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+        r = np.where(inside, row, 0).astype(np.intp)
+        c = np.where(inside, col, 0).astype(np.intp)
+        return np.where(inside, self.clearance[r, c], OFF_GRID_DISTANCE)
+
+
+def rollout(pose, controls, dt: float) -> np.ndarray:
+    """Unicycle rollouts ``(K, T+1, 3)`` from ``pose`` ``(x, y, theta)`` under ``controls`` ``(K, T, 2)``.
+
+    Explicit Euler: ``x += v cos(theta) dt, y += v sin(theta) dt, theta += omega dt`` (positions use the
+    heading before the step); state 0 is ``pose``.  Vectorised with cumulative sums, no loop.
+    """
+    x0, y0, th0 = (float(a) for a in np.asarray(pose, dtype=float).reshape(3))
+    u = np.asarray(controls, dtype=float)
+    k, t = u.shape[0], u.shape[1]
+    out = np.empty((k, t + 1, 3))
+    out[:, 0] = (x0, y0, th0)
+    out[:, 1:, 2] = th0 + dt * np.cumsum(u[:, :, 1], axis=1)
+    heading = out[:, :-1, 2]
+    step = u[:, :, 0] * dt
+    out[:, 1:, 0] = x0 + np.cumsum(step * np.cos(heading), axis=1)
+    out[:, 1:, 1] = y0 + np.cumsum(step * np.sin(heading), axis=1)
+    return out
+
+
+def densify(path, spacing: float = PATH_SPACING) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline ``path`` ``(n, 2)`` resampled to at most ``spacing`` apart (vertices kept), with
+    the arc length of each point: ``(points (m, 2), s (m,))``."""
+    p = np.asarray(path, dtype=float)
+    keep = np.r_[True, np.any(np.diff(p, axis=0) != 0, axis=1)]
+    p = p[keep]
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(p, axis=0).T))]
+    if len(p) == 1:
+        return p, s
+    fine = np.unique(np.r_[np.linspace(0.0, s[-1], int(np.ceil(s[-1] / spacing)) + 1), s])
+    return np.column_stack([np.interp(fine, s, p[:, 0]), np.interp(fine, s, p[:, 1])]), fine
+
+
+def _check_path(path) -> np.ndarray:
+    p = np.asarray(path, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) == 0 or not np.all(np.isfinite(p)):
+        raise FpreproError(f"the MPPI path must be a non-empty (n, 2) array of finite metres, got shape "
+                           f"{p.shape}.")
+    return p
+
+
+class _PathIndex:
+    """A densified global path with its KD-tree and arc lengths (rebuilt only when the path changes)."""
+
+    def __init__(self, path: np.ndarray):
+        self.key = (path.shape, path.tobytes())
+        self.points, self.s = densify(path)
+        self.tree = cKDTree(self.points)
+
+    def distance(self, xy: np.ndarray) -> np.ndarray:
+        """Distance (m) from each point ``(..., 2)`` to the nearest densified path point."""
+        d, _ = self.tree.query(xy.reshape(-1, 2))
+        return d.reshape(xy.shape[:-1])
+
+    def lookahead(self, xy, ahead: float) -> np.ndarray:
+        """The path point ``ahead`` metres along the path from the point nearest ``xy`` (or the end)."""
+        _, i = self.tree.query(np.asarray(xy, dtype=float))
+        s = min(self.s[i] + ahead, self.s[-1])
+        return np.array([np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])])
+
+
+class Mppi:
+    """MPPI local planner following a global path; keeps its nominal sequence between calls."""
+
+    def __init__(self, config: MppiConfig = MppiConfig(), rng: np.random.Generator | None = None):
+        self.config = config
+        self.rng = np.random.default_rng(0) if rng is None else rng
+        self._path: _PathIndex | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the nominal sequence (all zeros: standing still) and the last rollouts."""
+        self.nominal = np.zeros((self.config.horizon, 2))
+        self.last_rollouts = np.empty((0, self.config.horizon + 1, 3))
+        self.last_weights = np.empty(0)
+        self.last_costs = np.empty(0)
+
+    def command(self, pose, path, obstacles: ObstacleField | None = None) -> tuple[float, float]:
+        """``(v, omega)`` for the robot at ``pose`` ``(x, y, theta)`` following ``path`` ``(n, 2)`` (metres)."""
+        cfg = self.config
+        pose = np.asarray(pose, dtype=float).reshape(3)
+        index = self._index(_check_path(path))
+        controls, eps = self._sample()
+        states = rollout(pose, controls, cfg.dt)
+        costs = self._costs(states, eps, index, index.lookahead(pose[:2], cfg.lookahead_m), obstacles)
+        weights = np.exp(-(costs - costs.min()) / cfg.temperature)
+        weights /= weights.sum()
+        self.nominal = self._clip(self.nominal + np.tensordot(weights, eps, axes=1))
+        self.last_rollouts, self.last_weights, self.last_costs = states, weights, costs
+        v, w = self.nominal[0]
+        self.nominal = np.vstack([self.nominal[1:], self.nominal[-1:]])
+        return float(v), float(w)
+
+    def _index(self, path: np.ndarray) -> _PathIndex:
+        if self._path is None or self._path.key != (path.shape, path.tobytes()):
+            self._path = _PathIndex(path)
+        return self._path
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        lo, hi = np.array([cfg.v_min, -cfg.w_max]), np.array([cfg.v_max, cfg.w_max])
+        return np.clip(u, lo, hi)
+
+    def _sample(self) -> tuple[np.ndarray, np.ndarray]:
+        """Clipped sampled controls ``(K, T, 2)`` and their noise about the nominal (sample 0: none)."""
+        cfg = self.config
+        eps = self.rng.standard_normal((cfg.samples, cfg.horizon, 2)) * cfg.sigma
+        eps[0] = 0.0
+        controls = self._clip(self.nominal + eps)
+        return controls, controls - self.nominal
+
+    def _costs(self, states, eps, index: _PathIndex, target, obstacles) -> np.ndarray:
+        """Cost ``S_k`` of every rollout: path tracking + progress + obstacle + control."""
+        cfg = self.config
+        xy = states[:, 1:, :2]
+        cost = cfg.path_weight * index.distance(xy).mean(axis=1)
+        cost += cfg.progress_weight * np.hypot(*(xy[:, -1] - target).T)
+        if obstacles is not None:
+            cost += self._obstacle_cost(obstacles.distance(xy)).mean(axis=1)
+        inv_var = np.divide(1.0, cfg.sigma ** 2, out=np.zeros(2), where=cfg.sigma > 0)
+        cost += cfg.gamma * np.einsum("td,ktd->k", self.nominal * inv_var, eps)
+        return cost
+
+    def _obstacle_cost(self, d: np.ndarray) -> np.ndarray:
+        """Per-state obstacle cost from the clearance ``d`` (m)."""
+        cfg = self.config
+        band = cfg.obstacle_weight * (cfg.inflation_m - (d - cfg.robot_radius)) / cfg.inflation_m
+        inflated = np.where(d < cfg.robot_radius + cfg.inflation_m, band, 0.0)
+        return np.where(d < cfg.robot_radius, cfg.collision_cost, inflated)

@@ -1,0 +1,117 @@
+"""MPPI local planner (paper III-E / IV-C): unicycle rollouts by hand, reaching a goal, avoiding a box,
+seeded determinism and the config's one-line errors."""
+import numpy as np
+import pytest
+
+from fprepro.errors import FpreproError
+from fprepro.navigation.mppi import OFF_GRID_DISTANCE, Mppi, MppiConfig, ObstacleField, rollout
+
+CELL = 0.05
+
+
+def simulate(mppi, path, obstacles, goal, steps, tol):
+    """Drive the unicycle with the planner's commands (dt = config.dt) from (0, 0, 0); the poses (n, 3)."""
+    dt = mppi.config.dt
+    pose = np.zeros(3)
+    poses = [pose.copy()]
+    for _ in range(steps):
+        v, w = mppi.command(pose, path, obstacles)
+        pose = pose + np.array([v * np.cos(pose[2]) * dt, v * np.sin(pose[2]) * dt, w * dt])
+        poses.append(pose.copy())
+        if np.hypot(*(pose[:2] - goal)) < tol:
+            break
+    return np.array(poses)
+
+
+def box_field():
+    """A 0.6 m x 0.6 m box centred on (2, 0), on 5 cm cells covering [-1, 5] x [-2, 2]."""
+    xs = -1.0 + CELL * (np.arange(120) + 0.5)
+    ys = -2.0 + CELL * (np.arange(80) + 0.5)
+    x, y = np.meshgrid(xs, ys)                      # rows = y, columns = x
+    return ObstacleField((np.abs(x - 2.0) < 0.3) & (np.abs(y) < 0.3), origin=(-1.0, -2.0), cell=CELL)
+
+
+def test_rollout_straight_line_by_hand():
+    controls = np.tile([0.5, 0.0], (2, 4, 1))      # two samples, 4 steps of v = 0.5 m/s, omega = 0
+    states = rollout((1.0, 2.0, np.pi / 2), controls, 0.1)
+    assert states.shape == (2, 5, 3)
+    np.testing.assert_allclose(states[0, :, 0], 1.0, atol=1e-12)
+    np.testing.assert_allclose(states[0, :, 1], [2.0, 2.05, 2.1, 2.15, 2.2])
+    np.testing.assert_allclose(states[0, :, 2], np.pi / 2)
+
+
+def test_rollout_constant_turn_by_hand():
+    controls = np.array([[[1.0, np.pi / 2]] * 3])  # v = 1 m/s, omega = pi/2 rad/s, dt = 1 s
+    states = rollout((0.0, 0.0, 0.0), controls, 1.0)[0]
+    # position steps use the heading before the step: 0, then pi/2, then pi
+    np.testing.assert_allclose(states, [[0, 0, 0], [1, 0, np.pi / 2], [1, 1, np.pi], [0, 1, 3 * np.pi / 2]],
+                               atol=1e-12)
+
+
+def test_obstacle_field_distance_by_hand():
+    occ = np.zeros((5, 10), dtype=bool)
+    occ[2, 3] = True                                # the cell covering x in [3, 4), y in [2, 3) (1 m cells)
+    field = ObstacleField(occ, origin=(0.0, 0.0), cell=1.0)
+    pts = np.array([[3.5, 2.5], [6.2, 2.9], [3.5, 0.1], [-0.5, 2.0], [20.0, 2.0]])
+    np.testing.assert_allclose(field.distance(pts), [0.0, 3.0, 2.0, OFF_GRID_DISTANCE, OFF_GRID_DISTANCE])
+    assert field.distance(pts.reshape(1, 5, 2)).shape == (1, 5)
+    assert ObstacleField.empty().distance(np.zeros((3, 2))).min() >= OFF_GRID_DISTANCE
+
+
+def test_reaches_a_goal_in_an_empty_room():
+    goal = np.array([3.0, 1.0])
+    mppi = Mppi(MppiConfig(), np.random.default_rng(1))
+    poses = simulate(mppi, np.array([[0.0, 0.0], goal]), None, goal, steps=200, tol=0.2)
+    assert np.hypot(*(poses[-1, :2] - goal)) < 0.2, poses[-1]
+    k, t = mppi.config.samples, mppi.config.horizon
+    assert mppi.last_rollouts.shape == (k, t + 1, 3)
+    assert mppi.last_weights.shape == (k,) and np.isclose(mppi.last_weights.sum(), 1.0)
+
+
+def test_avoids_a_box_on_the_path():
+    field = box_field()
+    goal = np.array([4.0, 0.0])
+    path = np.array([[0.0, 0.0], goal])            # straight through the box
+    mppi = Mppi(MppiConfig(), np.random.default_rng(2))
+    poses = simulate(mppi, path, field, goal, steps=400, tol=0.3)
+    assert np.hypot(*(poses[-1, :2] - goal)) < 0.3, poses[-1]
+    clearance = field.distance(poses[:, :2])
+    assert clearance.min() >= mppi.config.robot_radius, clearance.min()
+    assert np.abs(poses[:, 1]).max() > 0.45         # it really went round the box
+
+
+def test_commands_are_within_the_limits_and_the_nominal_is_shifted():
+    cfg = MppiConfig()
+    mppi = Mppi(cfg, np.random.default_rng(3))
+    path = np.array([[0.0, 0.0], [0.0, 3.0]])      # to the robot's left: it must turn
+    v, w = mppi.command((0.0, 0.0, 0.0), path, None)
+    assert cfg.v_min <= v <= cfg.v_max and abs(w) <= cfg.w_max and w > 0
+    np.testing.assert_array_equal(mppi.nominal[-1], mppi.nominal[-2])   # last step repeated by the shift
+    mppi.reset()
+    np.testing.assert_array_equal(mppi.nominal, 0.0)
+
+
+def _commands(seed, n=5):
+    mppi = Mppi(MppiConfig(), np.random.default_rng(seed))
+    path = np.array([[0.0, 0.0], [2.0, 1.0]])
+    return [mppi.command((0.1 * i, 0.0, 0.0), path, box_field()) for i in range(n)]
+
+
+def test_same_seed_same_commands_different_seed_differs():
+    assert _commands(7) == _commands(7)
+    assert _commands(7) != _commands(8)
+
+
+@pytest.mark.parametrize("field, value", [("samples", 0), ("horizon", 0), ("dt", 0.0), ("temperature", 0.0),
+                                          ("noise_v", -0.1), ("noise_w", -1.0), ("v_min", 1.0), ("w_max", 0.0),
+                                          ("robot_radius", 0.0), ("dt", float("nan"))])
+def test_bad_config_raises_one_line(field, value):
+    with pytest.raises(FpreproError) as err:
+        MppiConfig(**{field: value})
+    msg = str(err.value)
+    assert field in msg and "\n" not in msg
+
+
+def test_bad_path_raises_one_line():
+    with pytest.raises(FpreproError, match="path"):
+        Mppi().command((0.0, 0.0, 0.0), np.zeros((0, 2)), None)
