@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "fprepro.floorplan.cli",
     "fprepro.perception.cli",
     "fprepro.localization.cli",
+    "fprepro.navigation.cli",
     "fprepro.reproduce",
 )
 BENCH_MODULES = {

@@ -74,6 +74,7 @@ class SceneSpec:
     paper_scene: int | None = None
     standin: str | None = None        # the paper's real-world column this scene stands in for (Table II)
     odometry_scale: float = 1.0       # multiplies the odometry noise alphas on this scene's routes
+    nav_routes: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = ()   # Table III: (start, goal) px
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,7 @@ def _kinds(table: dict) -> tuple[FurnitureKind, ...]:
 
 SCENE_KEYS = {"source", "true_meters_per_pixel", "wall_height", "ceiling", "clutter_seed", "clutter_density",
               "clutter_tall_fraction", "clutter_wall_gap", "clutter_attempts", "start_poses", "evaluation",
-              "paper_scene", "route", "standin", "odometry_scale"}
+              "paper_scene", "route", "standin", "odometry_scale", "nav_routes"}
 
 
 def _odometry_scale(value, where: str) -> float:
@@ -166,10 +167,11 @@ def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpe
                 attempts=int(merged.get("clutter_attempts", clutter.attempts)))
     poses = tuple(Pose2D(float(p[0]), float(p[1]), float(np.deg2rad(p[2]))) for p in t.get("start_poses", []))
     route = tuple((float(x), float(y)) for x, y in t.get("route", []))
+    nav = tuple(((float(a), float(b)), (float(c2), float(d))) for a, b, c2, d in t.get("nav_routes", []))
     return SceneSpec(name, str(t["source"]), check_scale(t["true_meters_per_pixel"]),
                      float(merged.get("wall_height", 2.6)), bool(merged.get("ceiling", True)), c, poses,
                      route, bool(t.get("evaluation", False)), t.get("paper_scene"), t.get("standin"),
-                     _odometry_scale(t.get("odometry_scale", 1.0), where))
+                     _odometry_scale(t.get("odometry_scale", 1.0), where), nav)
 
 
 def load_environment(root: Path | str = ENVIRONMENT) -> Environment:

@@ -1,0 +1,251 @@
+"""Navigation episodes and Table III's metrics (paper IV-C): SR, SPL, SPL_first.
+
+Per scene, point-goal routes (start and goal in floorplan pixels) are run in sequence in the cluttered
+pybullet world; the method's map (``H`` or the SLAM grid) persists from route to route and is empty
+before the first.  Each route: the robot is put at the start, heading to the goal; every LiDAR frame
+perception steps, the agent (:class:`fprepro.navigation.agent.NavigationAgent`) plans and MPPI drives.
+
+Pose source ``truth`` -- the paper's setting, ground-truth odometry: the evaluator hands the robot the
+true odometry increments, its true pose in the floorplan frame and the true scale (a privilege, labelled
+as such in Table III).
+
+Success: the robot stops within ``goal_tolerance`` (two robot radii) of the goal within a time budget of
+``3 x`` the shortest path at ``v_max`` plus ``BUDGET_MARGIN_S``; a robot stuck against clutter fails by
+timeout.  ``SPL = 1/N sum S_i l_i / max(p_i, l_i)`` with ``l_i`` the geodesic shortest path on the true
+free space with clutter, eroded by the robot radius (``skimage.graph.MCP_Geometric``), and ``p_i`` the
+driven path; ``SPL_first`` is the first route's.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+from skimage.graph import MCP_Geometric
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.interpreter import interpret
+from fprepro.floorplan.sources import open_floorplan
+from fprepro.geometry import Pose2D, relative_pose
+from fprepro.navigation.agent import NavigationAgent
+from fprepro.paths import DATA, REPO, results_dir
+from fprepro.perception.pipeline import Perception
+from fprepro.sensors import Observation, OdometryIncrement
+from fprepro.sim.config import Environment, load_environment
+from fprepro.sim.simulation import make_simulation
+from fprepro.sim.world import configuration_space
+
+BUDGET_FACTOR = 3.0
+BUDGET_MARGIN_S = 20.0
+WAYPOINT_EVERY = 5          # frames between waypoint subgraphs (2 Hz at the LiDAR's 10 Hz)
+
+
+@dataclass
+class RouteResult:
+    success: bool
+    path_m: float
+    shortest_m: float
+    time_s: float
+    spl: float
+    trajectory_px: np.ndarray
+
+    def summary(self) -> dict:
+        return {"success": self.success, "path_m": round(self.path_m, 3), "shortest_m": round(self.shortest_m, 3),
+                "spl": round(self.spl, 4), "time_s": round(self.time_s, 1)}
+
+
+def spl(results: list[RouteResult]) -> float:
+    """Success weighted by path length, ``1/N sum S_i l_i / max(p_i, l_i)``."""
+    return float(np.mean([r.success * r.shortest_m / max(r.path_m, r.shortest_m) for r in results]))
+
+
+def geodesic_m(sim, start_px: np.ndarray, goal_px: np.ndarray, radius_m: float) -> float:
+    """Shortest path (m) on the true free space with clutter, eroded by the robot radius."""
+    mpp = sim.world.meters_per_pixel
+    cs = configuration_space(sim.world.free_with_clutter(), radius_m / mpp)
+    (sc, sr), (gc, gr) = np.floor(start_px).astype(int), np.floor(goal_px).astype(int)
+    if not (cs[sr, sc] and cs[gr, gc]):
+        raise FpreproError(f"route {tuple(start_px)} -> {tuple(goal_px)} px: start or goal where the robot "
+                           "does not fit (in a wall or in clutter)")
+    mcp = MCP_Geometric(np.where(cs, 1.0, np.inf), fully_connected=True)
+    costs, _ = mcp.find_costs([(sr, sc)], [(gr, gc)])
+    if not np.isfinite(costs[gr, gc]):
+        raise FpreproError(f"route {tuple(start_px)} -> {tuple(goal_px)} px: the goal cannot be reached")
+    path = string_pulled(np.array(mcp.traceback((gr, gc)), float)[:, ::-1] + 0.5, cs)
+    return float(np.hypot(*np.diff(path, axis=0).T).sum() * mpp)
+
+
+def _visible(a: np.ndarray, b: np.ndarray, free: np.ndarray) -> bool:
+    """Whether the straight segment ``a -> b`` (pixels, x = col) stays on ``free`` cells."""
+    n = int(np.ceil(np.hypot(*(b - a)) * 2)) + 2
+    p = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+    return bool(free[p[:, 1].astype(int), p[:, 0].astype(int)].all())
+
+
+def string_pulled(path: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """An 8-connected grid path shortened by line of sight (each point joined to the farthest point it
+    sees), so its length approaches the continuous geodesic instead of overestimating it by up to 8 %."""
+    out, i = [path[0]], 0
+    while i < len(path) - 1:
+        j = i + 1
+        while j + 1 < len(path) and _visible(path[i], path[j + 1], free):
+            j += 1
+        out.append(path[j])
+        i = j
+    return np.array(out)
+
+
+def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, seed: int = 0) -> RouteResult:
+    """One point-goal route with the truth pose source (see the module docstring)."""
+    mpp = sim.world.meters_per_pixel
+    start_px, goal_px = np.asarray(start_px, float), np.asarray(goal_px, float)
+    shortest = geodesic_m(sim, start_px, goal_px, env.robot.radius)
+    heading = float(np.arctan2(goal_px[1] - start_px[1], goal_px[0] - start_px[0]))
+    sim.teleport(Pose2D(start_px[0] * mpp, start_px[1] * mpp, heading))
+    sim.observe()                                             # drop the odometry of the teleport
+    perception = Perception.from_environment(env)
+    perception.odom = sim.robot.pose                         # truth: odometry frame = world frame
+    agent.path_odom, agent.last_plan_t = None, -np.inf
+    agent.mppi.reset()
+    budget = BUDGET_FACTOR * shortest / agent.mppi.config.v_max + BUDGET_MARGIN_S
+    prev, t, driven, success, traj = sim.robot.pose, 0.0, 0.0, False, []
+    for k in range(int(np.ceil(budget / sim.period))):
+        obs = sim.observe()
+        true = sim.robot.pose
+        obs = Observation(obs.cloud, OdometryIncrement(relative_pose(true, prev)), obs.stamp)
+        result = perception.step(obs, waypoints=agent.method == "ours" and k % WAYPOINT_EVERY == 0)
+        v, w, arrived = agent.step(t, result, obs.cloud, Pose2D(true.x / mpp, true.y / mpp, true.theta), 1.0 / mpp,
+                                   goal_px)
+        traj.append((true.x / mpp, true.y / mpp))
+        if arrived:
+            success = True
+            break
+        sim.command(v, w)
+        nxt = sim.robot.pose
+        driven += float(np.hypot(nxt.x - true.x, nxt.y - true.y))
+        prev, t = true, t + sim.period
+    score = success * shortest / max(driven, shortest)
+    return RouteResult(success, driven, shortest, t, score, np.array(traj))
+
+
+def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Environment | None = None,
+                 progress=None) -> list[RouteResult]:
+    """``routes`` (``[(start_px, goal_px), ...]``) in sequence in ``scene``'s cluttered world."""
+    env = env or load_environment()
+    sc = env.scene(scene)
+    plan = open_floorplan(sc.source, base=REPO)
+    agent = NavigationAgent.for_environment(method, interpret(plan).graph, plan.free, env, seed)
+    out = []
+    with make_simulation(plan, sc.true_meters_per_pixel, None, sc.clutter, seed, env, sc.wall_height) as sim:
+        for i, (start, goal) in enumerate(routes):
+            out.append(run_route(sim, agent, env, start, goal, seed))
+            if progress:
+                progress(f"{scene} {method} route {i + 1}/{len(routes)}: {out[-1].summary()}")
+    return out
+
+
+def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_m: float = 12.0,
+                     radius_m: float = 0.2) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """``n`` point-goal routes chained through FTG nodes the robot can reach (each route starts where the
+    last ended), every one with a geodesic length in ``[min_m, max_m]`` (pixels out; seeded)."""
+    mpp = sim.world.meters_per_pixel
+    reach = configuration_space(sim.world.free_with_clutter(), (radius_m + 0.1) / mpp)
+    nodes = [n_ for n_ in graph.nodes if reach[int(graph.nodes[n_]["y"]), int(graph.nodes[n_]["x"])]]
+    if len(nodes) < 2:
+        raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive")
+    xy = np.array([[graph.nodes[k]["x"], graph.nodes[k]["y"]] for k in nodes], float) + 0.5
+    rng = np.random.default_rng(seed)
+    here = xy[rng.integers(len(xy))]
+    routes = []
+    for _ in range(50 * n):
+        if len(routes) == n:
+            break
+        cand = xy[rng.integers(len(xy))]
+        d = np.hypot(*(cand - here)) * mpp
+        if not min_m * 0.7 <= d <= max_m:
+            continue
+        try:
+            g = geodesic_m(sim, here, cand, radius_m)
+        except FpreproError:
+            continue
+        if min_m <= g <= max_m:
+            routes.append((tuple(map(float, here)), tuple(map(float, cand))))
+            here = cand
+    if len(routes) < n:
+        raise FpreproError(f"only {len(routes)} of {n} routes of {min_m:g}-{max_m:g} m found on this floorplan")
+    return routes
+
+
+# ---------------------------------------------------------------------------- Table III
+
+TABLE3_ROWS = (("SLAM", "slam"), ("Floorplan Grid", "fp-grid"), ("F Node Only", "fp-nodes"), ("Ours (F + W Node)", "ours"))
+PROFILE_ROUTES = {"quick": 2, "full": 8}
+PROFILE_SCENES = {"quick": ("hm3d_1",), "full": None}      # None: every evaluation scene
+
+
+def metrics(results: list[RouteResult]) -> dict:
+    """SR, SPL and SPL_first of one method's routes on one scene."""
+    return {"sr": float(np.mean([r.success for r in results])), "spl": spl(results), "spl_first": spl(results[:1]),
+            "routes": [r.summary() for r in results]}
+
+
+def scene_routes(scene: str, profile: str, env: Environment) -> list:
+    routes = list(env.scene(scene).nav_routes)
+    if not routes:
+        raise FpreproError(f"scene {scene} declares no navigation routes (nav_routes in scenes.toml)")
+    return routes[:PROFILE_ROUTES[profile]]
+
+
+def table3(profile: str = "quick", seeds: int = 1, progress=print, episodes: dict | None = None) -> dict:
+    """Table III: per method and scene SR / SPL / SPL_first (mean and std over seeds) and the average.
+
+    ``episodes`` (optional, a dict) receives every run's :class:`RouteResult` list under
+    ``(row, scene, seed)``, trajectories included, for figures."""
+    env = load_environment()
+    scenes = PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
+    cells = {row: {sc: [] for sc in scenes} for row, _ in TABLE3_ROWS}
+    for seed in range(seeds):
+        for sc in scenes:
+            for row, method in TABLE3_ROWS:
+                results = run_episodes(sc, method, scene_routes(sc, profile, env), seed, env)
+                if episodes is not None:
+                    episodes[row, sc, seed] = results
+                cells[row][sc].append(metrics(results))
+                m = cells[row][sc][-1]
+                progress(f"seed {seed} {sc} {row}: SR {m['sr']:.2f} SPL {m['spl']:.2f} SPL_first {m['spl_first']:.2f}")
+    table = {"profile": profile, "seeds": seeds, "scenes": list(scenes), "pose": "truth", "rows": {},
+             "note": "pose source: ground-truth odometry, as in the paper (the robot is handed its true pose and scale)"}
+    for row, _ in TABLE3_ROWS:
+        r = {}
+        for sc in scenes:
+            r[sc] = {k: float(np.mean([c[k] for c in cells[row][sc]])) for k in ("sr", "spl", "spl_first")}
+            r[sc].update({f"{k}_std": float(np.std([c[k] for c in cells[row][sc]])) for k in ("sr", "spl", "spl_first")})
+            r[sc]["routes"] = cells[row][sc][0]["routes"]
+        r["average"] = {k: float(np.mean([r[sc][k] for sc in scenes])) for k in ("sr", "spl", "spl_first")}
+        table["rows"][row] = r
+    return table
+
+
+def table3_markdown(table: dict) -> str:
+    paper = json.loads((DATA / "paper_table3.json").read_text())
+    cols = table["scenes"] + ["average"]
+    head = "| method | " + " | ".join(f"{sc} SR | {sc} SPL | {sc} SPL_first" for sc in cols) + " |"
+    lines = [head, "|---" * (3 * len(cols) + 1) + "|"]
+    for row, values in table["rows"].items():
+        cells = []
+        for sc in cols:
+            p = paper["rows"].get(row, {}).get(paper["scene_map"].get(sc, sc), {})
+            cells += [f"{values[sc][k]:.2f}" + (f" ({p[k]:.2f})" if k in p else "") for k in ("sr", "spl", "spl_first")]
+        lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    lines += ["", f"Kit's value (paper's value in brackets). Profile {table['profile']}, {table['seeds']} seed(s); "
+                  f"{table['note']}. Success: stopped within 0.4 m of the goal within 3x the shortest path at v_max "
+                  "+ 20 s; SPL against the geodesic on the true free space with clutter, eroded by the robot radius."]
+    return "\n".join(lines)
+
+
+def write_table3(table: dict) -> tuple:
+    out = results_dir("tables")
+    j, m = out / f"table3_{table['profile']}.json", out / f"table3_{table['profile']}.md"
+    j.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
+    m.write_text(table3_markdown(table) + "\n")
+    return j, m

@@ -1,0 +1,101 @@
+"""``python -m fprepro navigate`` and ``python -m fprepro table3`` (paper III-E, IV-C, Table III)."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.sources import SOURCE_HELP
+
+METHOD_NAMES = ("ours", "slam", "fp-grid", "fp-nodes")
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("navigate", help="point-goal navigation in the cluttered world: ours or a baseline (Table III)",
+                       description="Run a scene's point-goal routes in sequence (the map persists between routes) "
+                                   "with one method and report SR, SPL and SPL_first.")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--scene", help="catalogue scene with declared nav_routes (hm3d_1, hm3d_5, hm3d_9)")
+    where.add_argument("--floorplan", metavar="IMAGE", help=SOURCE_HELP + "; seeded routes are generated")
+    p.add_argument("--meters-per-pixel", dest="sim_scale", type=float, metavar="S",
+                   help="true scale of --floorplan (simulator and evaluator only)")
+    p.add_argument("--method", choices=METHOD_NAMES, default="ours")
+    p.add_argument("--pose", choices=("truth", "estimated"), default="truth",
+                   help="truth: ground-truth odometry handed to the robot, as in the paper (default)")
+    p.add_argument("--routes", type=int, default=None, metavar="N", help="routes to run (default: the profile's)")
+    p.add_argument("--seed", type=int, default=0, metavar="K")
+    p.add_argument("--profile", choices=("quick", "full"), default="quick")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_navigate)
+    t = sub.add_parser("table3", help="Table III: SR / SPL / SPL_first of ours and the baselines (paper IV-C)",
+                       description="Run every method on the evaluation scenes' routes; write "
+                                   "results/tables/table3_PROFILE.{json,md}.")
+    t.add_argument("--profile", choices=("quick", "full"), default="quick")
+    t.add_argument("--seeds", type=int, default=1, metavar="N")
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=run_table3)
+
+
+def run_navigate(args) -> int:
+    if args.pose == "estimated":
+        raise FpreproError("--pose estimated is not built in this version of the kit; use --pose truth")
+    if args.routes is not None and args.routes < 1:
+        raise FpreproError(f"--routes must be at least 1, got {args.routes}")
+    if args.floorplan and args.sim_scale is None:
+        raise FpreproError("--floorplan needs --meters-per-pixel (the world's true scale, for the simulator)")
+    # heavy (pybullet): loaded only when the command runs
+    from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes
+    from fprepro.sim.config import load_environment
+    env = load_environment()
+    n = args.routes or PROFILE_ROUTES[args.profile]
+    if args.scene:
+        env.scene(args.scene)
+        routes = list(env.scene(args.scene).nav_routes)[:n] if args.routes else scene_routes(args.scene, args.profile, env)
+        scene = args.scene
+    else:
+        scene, routes, env = _floorplan_routes(args, env, n)
+    out = {"method": args.method, "pose": args.pose, **metrics(run_episodes(scene, args.method, routes, args.seed, env))}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{scene}: {args.method}, {len(routes)} routes: SR {out['sr']:.2f}, SPL {out['spl']:.2f}, "
+              f"SPL_first {out['spl_first']:.2f}")
+    return 0
+
+
+def _floorplan_routes(args, env, n: int):
+    """A user floorplan as a one-off catalogue scene, with ``n`` generated routes."""
+    from dataclasses import replace   # noqa: keeps the CLI's start-up light
+
+    from fprepro.eval.navigation import generated_routes
+    from fprepro.floorplan.interpreter import interpret
+    from fprepro.floorplan.sources import open_floorplan
+    from fprepro.geometry import check_scale
+    from fprepro.sim.config import SceneSpec
+    from fprepro.sim.simulation import make_simulation
+    plan = open_floorplan(args.floorplan)
+    clutter = replace(env.default_clutter, seed=int(args.seed))
+    scale = check_scale(args.sim_scale)
+    with make_simulation(plan, scale, None, clutter, args.seed, env) as sim:
+        routes = generated_routes(sim, interpret(plan).graph, n, args.seed, radius_m=env.robot.radius)
+    name = f"user/{plan.name}"
+    scene = SceneSpec(name, args.floorplan, scale, clutter=clutter, nav_routes=tuple(routes))
+    return name, routes, replace(env, scenes={**env.scenes, name: scene})
+
+
+def run_table3(args) -> int:
+    from fprepro.eval.navigation import table3, table3_markdown, write_table3   # heavy: pybullet
+    if args.seeds < 1:
+        raise FpreproError(f"--seeds must be at least 1, got {args.seeds}")
+    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
+    t0 = time.time()
+    table = table3(args.profile, args.seeds, progress=log)
+    table["seconds"] = round(time.time() - t0, 1)
+    paths = write_table3(table)
+    if args.json:
+        print(json.dumps(table))
+    else:
+        print(table3_markdown(table))
+        print(f"written to {paths[0]} and {paths[1]} in {table['seconds']:.0f} s")
+    return 0

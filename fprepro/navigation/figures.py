@@ -1,0 +1,43 @@
+"""Figures of paper III-E / IV-C: MPPI rollouts around an obstacle, episode trajectories over the plan."""
+from __future__ import annotations
+
+import numpy as np
+
+from fprepro.navigation.mppi import Mppi, ObstacleField
+
+
+def draw_rollouts(ax, mppi: Mppi, field: ObstacleField, path: np.ndarray, trajectory: np.ndarray) -> None:
+    """The last call's sampled rollouts, darker for higher weight, over the obstacle grid (metres)."""
+    h, w = field.occupied.shape
+    x0, y0 = field.origin
+    ax.imshow(~field.occupied, cmap="gray", origin="lower", vmin=0, vmax=1.3,
+              extent=(x0, x0 + w * field.cell, y0, y0 + h * field.cell))
+    order = np.argsort(mppi.last_weights)
+    wmax = float(mppi.last_weights.max()) or 1.0
+    for k in order[-120:]:
+        a = float(0.1 + 0.9 * mppi.last_weights[k] / wmax)
+        ax.plot(*mppi.last_rollouts[k, :, :2].T, "-", color=(0.1, 0.3, 0.8, a), lw=0.8)
+    ax.plot(*path.T, "--", color="tab:red", lw=1.5, label="global path")
+    ax.plot(*trajectory[:, :2].T, "-", color="tab:green", lw=2.5, label="driven")
+    ax.set_aspect("equal")
+    ax.legend(loc="upper left", fontsize=8)
+
+
+def draw_episodes(ax, free: np.ndarray, trajectories: dict[str, np.ndarray], start_px, goal_px,
+                  margin: float = 60.0) -> None:
+    """Each method's driven trajectory (floorplan pixels) from start (circle) to goal (star)."""
+    ax.imshow(free, cmap="gray", vmin=0, vmax=1.5)
+    pts = [np.asarray(start_px, float)[None], np.asarray(goal_px, float)[None]]
+    for label, xy in trajectories.items():
+        if len(xy):
+            ax.plot(*xy.T, "-", lw=1.8, label=label)
+            pts.append(xy)
+    ax.plot(*start_px, "ko", ms=8)
+    ax.plot(*goal_px, "k*", ms=14)
+    allp = np.vstack(pts)
+    lo, hi = allp.min(0) - margin, allp.max(0) + margin
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(hi[1], lo[1])
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.legend(loc="upper left", fontsize=8)
