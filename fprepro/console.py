@@ -2,8 +2,12 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import sys
+import time
+
+from fprepro.errors import FpreproError
 
 
 @contextlib.contextmanager
@@ -33,3 +37,21 @@ def quiet_fds(stdout: bool = True, stderr: bool = True):
             os.dup2(s, fd)
             os.close(s)
         os.close(null)
+
+
+def run_table_command(args, make, markdown, write) -> int:
+    """The ``table2`` / ``table3`` commands: ``make(profile, seeds, progress=)`` timed, written, printed
+    (``--json``: one JSON object on stdout, progress on stderr)."""
+    if args.seeds < 1:
+        raise FpreproError(f"--seeds must be at least 1, got {args.seeds}")
+    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
+    t0 = time.time()
+    table = make(args.profile, args.seeds, progress=log)
+    table["seconds"] = round(time.time() - t0, 1)
+    paths = write(table)
+    if args.json:
+        print(json.dumps(table))
+    else:
+        print(markdown(table))
+        print(f"written to {paths[0]} and {paths[1]} in {table['seconds']:.0f} s")
+    return 0

@@ -71,3 +71,12 @@ def file_sha256(path: Path | str) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def write_table(stem: str, table: dict, markdown: str) -> tuple[Path, Path]:
+    """``results/tables/STEM_PROFILE.json`` (the table) and ``.md`` (its Markdown); returns both paths."""
+    out = results_dir("tables")
+    j, m = out / f"{stem}_{table['profile']}.json", out / f"{stem}_{table['profile']}.md"
+    j.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
+    m.write_text(markdown + "\n")
+    return j, m

@@ -34,7 +34,7 @@ from fprepro.eval.trajectory import ate_rmse, rpe_rmse, write_tum
 from fprepro.localization.amcl import Amcl, AmclConfig
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import LocalizerConfig, PreparedFloorplan, ScalelessLocalizer
-from fprepro.paths import DATA, REPO, results_dir
+from fprepro.paths import DATA, REPO, write_table
 from fprepro.sim.config import Environment, load_environment
 from fprepro.stages import PoseHypothesis, SceneEncoder
 
@@ -315,8 +315,4 @@ def table2_markdown(table: dict) -> str:
 
 
 def write_table2(table: dict) -> tuple:
-    out = results_dir("tables")
-    j, m = out / f"table2_{table['profile']}.json", out / f"table2_{table['profile']}.md"
-    j.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
-    m.write_text(table2_markdown(table) + "\n")
-    return j, m
+    return write_table("table2", table, table2_markdown(table))

@@ -28,7 +28,7 @@ from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, relative_pose
 from fprepro.navigation.agent import NavigationAgent
-from fprepro.paths import DATA, REPO, results_dir
+from fprepro.paths import DATA, REPO, write_table
 from fprepro.perception.pipeline import Perception
 from fprepro.sensors import Observation, OdometryIncrement
 from fprepro.sim.config import Environment, load_environment
@@ -244,8 +244,4 @@ def table3_markdown(table: dict) -> str:
 
 
 def write_table3(table: dict) -> tuple:
-    out = results_dir("tables")
-    j, m = out / f"table3_{table['profile']}.json", out / f"table3_{table['profile']}.md"
-    j.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
-    m.write_text(table3_markdown(table) + "\n")
-    return j, m
+    return write_table("table3", table, table3_markdown(table))

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from fprepro.console import run_table_command
 from fprepro.errors import FpreproError
 from fprepro.floorplan.sources import SOURCE_HELP, open_floorplan
 from fprepro.paths import DATA, results_dir
@@ -154,19 +155,7 @@ def _generated_route_spec(args, env, scale: float, frames: int):
 
 def run_table2(args) -> int:
     from fprepro.eval.localization import table2, table2_markdown, write_table2   # heavy: torch, pybullet
-    if args.seeds < 1:
-        raise FpreproError(f"--seeds must be at least 1, got {args.seeds}")
-    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
-    t0 = time.time()
-    table = table2(args.profile, args.seeds, progress=log)
-    table["seconds"] = round(time.time() - t0, 1)
-    paths = write_table2(table)
-    if args.json:
-        print(json.dumps(table))
-    else:
-        print(table2_markdown(table))
-        print(f"written to {paths[0]} and {paths[1]} in {table['seconds']:.0f} s")
-    return 0
+    return run_table_command(args, table2, table2_markdown, write_table2)
 
 
 def run_train(args) -> int:

@@ -2,9 +2,8 @@
 from __future__ import annotations
 
 import json
-import sys
-import time
 
+from fprepro.console import run_table_command
 from fprepro.errors import FpreproError
 from fprepro.floorplan.sources import SOURCE_HELP
 
@@ -86,16 +85,4 @@ def _floorplan_routes(args, env, n: int):
 
 def run_table3(args) -> int:
     from fprepro.eval.navigation import table3, table3_markdown, write_table3   # heavy: pybullet
-    if args.seeds < 1:
-        raise FpreproError(f"--seeds must be at least 1, got {args.seeds}")
-    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
-    t0 = time.time()
-    table = table3(args.profile, args.seeds, progress=log)
-    table["seconds"] = round(time.time() - t0, 1)
-    paths = write_table3(table)
-    if args.json:
-        print(json.dumps(table))
-    else:
-        print(table3_markdown(table))
-        print(f"written to {paths[0]} and {paths[1]} in {table['seconds']:.0f} s")
-    return 0
+    return run_table_command(args, table3, table3_markdown, write_table3)
