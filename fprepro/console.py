@@ -55,3 +55,22 @@ def run_table_command(args, make, markdown, write) -> int:
         print(markdown(table))
         print(f"written to {paths[0]} and {paths[1]} in {table['seconds']:.0f} s")
     return 0
+
+
+HEADLESS_ENV = "FPREPRO_HEADLESS"
+
+
+def headless() -> bool:
+    """Whether notebooks run headless (``python -m fprepro reproduce`` and the notebook tests set
+    ``FPREPRO_HEADLESS=1``): live widgets are then skipped.  papermill can wait forever on a cell that
+    opens an ``ipywidgets.interact`` (nteract/papermill#723; seen here twice, under load)."""
+    return os.environ.get(HEADLESS_ENV) == "1"
+
+
+def interact(function, **controls):
+    """``ipywidgets.interact(function, **controls)`` in JupyterLab; nothing when :func:`headless` (the
+    notebook calls ``function`` itself for the headless record)."""
+    if headless():
+        return None
+    import ipywidgets   # notebook-only dependency, loaded when a widget is really shown
+    return ipywidgets.interact(function, **controls)

@@ -11,7 +11,7 @@ import os
 import time
 from pathlib import Path
 
-from fprepro.console import quiet_fds
+from fprepro.console import HEADLESS_ENV, quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.paths import NOTEBOOKS, results_dir
 
@@ -48,6 +48,7 @@ def run_reproduce(args) -> int:
             raise FpreproError(f"no notebook numbered {' '.join(args.only)} in {NOTEBOOKS}")
     out = results_dir("notebooks")
     os.environ["FPREPRO_PROFILE"] = args.profile
+    os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (console.headless)
     for book in books:
         t = time.perf_counter()
         with quiet_fds(stdout=False, stderr=True):     # the kernel's start-up warnings; failures still raise

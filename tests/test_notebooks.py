@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from fprepro.console import HEADLESS_ENV
 from fprepro.reproduce import notebook_parameters, notebooks
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -19,6 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_notebook_runs(book, tmp_path):
     import papermill as pm
     os.environ["FPREPRO_PROFILE"] = "quick"
+    os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (fprepro.console.headless)
     pm.execute_notebook(str(book), str(tmp_path / book.name), parameters=notebook_parameters(book, "quick"),
                         cwd=str(book.parent), progress_bar=False, kernel_name="python3")
 

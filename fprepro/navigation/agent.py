@@ -87,8 +87,17 @@ class NavigationAgent:
         return GridPlanner(~blocked, (0.0, 0.0), 1.0).plan(np.array([pose_px.x, pose_px.y]), goal_px)
 
     def _slam_plan(self, odom: Pose2D, goal_odom: np.ndarray) -> np.ndarray | None:
-        planner = self.slam.planner(self.robot_radius_m / self.slam.cell)
-        return planner.plan(np.array([odom.x, odom.y]), goal_odom)
+        """A* on the SLAM grid inflated by the robot radius; if that finds nothing (the robot squeezed
+        through a gap the cell-rounded inflation closes behind it), once more with half the inflation."""
+        start = np.array([odom.x, odom.y])
+        for radius in (self.robot_radius_m, 0.5 * self.robot_radius_m):
+            try:
+                path = self.slam.planner(radius / self.slam.cell).plan(start, goal_odom)
+            except FpreproError:
+                path = None
+            if path is not None:
+                return path
+        return None
 
     def replan(self, t: float, odom: Pose2D, to_fp: Similarity2D, goal_px: np.ndarray) -> None:
         """A new global path, stored in the odometry frame (None when the planner finds none, e.g. with
