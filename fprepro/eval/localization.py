@@ -3,13 +3,20 @@
 Methods, all replaying one :class:`~fprepro.eval.recording.Recording`:
 
 - ``ours`` -- :class:`fprepro.localization.localizer.ScalelessLocalizer` on the outer boundaries and the
-  odometry; never told the scale;
+  odometry; never told the scale; two filter variants (:data:`OURS_VARIANTS`): the paper's, and the kit's
+  with an outlier floor, gated sensor resetting and a scale gate; retrieval + SIFT run once per frame
+  (:meth:`SceneSetup.hypotheses`) and both variants and every seed replay those fits;
 - ``amcl`` -- AMCL as nav2 runs it (:mod:`fprepro.localization.amcl`) on the raw horizontal slice, its map
   the floorplan at a resolution of ``s x`` the true metres per pixel, ``s`` handed to it here (the
   paper's scaled and scaleless perturbations s = 1.0, 0.5, 2.0);
 - ``li`` -- AMCL(s) plus the paper's simulation of Li et al.'s pose correction: an oracle (this module,
   evaluator side) hands AMCL the true pose when the robot comes within ``LI_RADIUS_M`` of an FTG
-  junction (degree >= 3), once per visit, with ``LI_RESET_STD`` noise (both stated assumptions).
+  junction (degree >= 3), once per visit, with ``LI_RESET_STD`` noise (both stated assumptions);
+- ``amcl-clean`` -- a diagnostic, not a method: AMCL(s) on the floorplan's own virtual scan at the true
+  pose instead of the raw slice (:func:`clutter_free_recording`), to measure what the furniture costs it.
+
+Beyond the paper: ``start="global"`` (no initial pose) and kidnapped recordings
+(``RouteSpec.kidnap_at_s``); the evaluator reports frames until the error stays below ``RECOVERY_M``.
 
 All start from the true initial pose with the same small noise (``START_STD``), converted into each
 method's frame.  Every method reports floorplan pixels; the evaluator converts to metres with the true
