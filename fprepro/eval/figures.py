@@ -10,8 +10,10 @@ import numpy as np
 
 from fprepro.eval.localization import Episode
 
-COLOURS = {"AMCL (s=1.0)": "tab:blue", "AMCL (s=0.5)": "tab:orange", "Li et al. (s=0.5)": "tab:brown",
-           "AMCL (s=2.0)": "tab:purple", "Li et al. (s=2.0)": "tab:pink", "Ours": "tab:red"}
+STYLES = {"AMCL (s=1.0)": ("tab:blue", "-"), "AMCL (s=0.5)": ("tab:orange", "-"), "Li et al. (s=0.5)": ("tab:brown", "-"),
+          "AMCL (s=2.0)": ("tab:purple", "-"), "Li et al. (s=2.0)": ("tab:pink", "-"),
+          "Ours (paper's filter)": ("darkred", "--"), "Ours (kit: outlier floor + sensor resetting)": ("tab:red", "-"),
+          "AMCL (s=1.0), clutter-free laser [diagnostic]": ("tab:cyan", ":")}
 
 
 def _plan(ax, free: np.ndarray, xy_px: np.ndarray, margin: float = 40.0) -> None:
@@ -31,17 +33,17 @@ def draw_trajectories(free: np.ndarray, episodes: dict[str, Episode], title: str
     """Fig. 11: every method's trajectory over the plan, the truth in black; circles start, crosses end."""
     first = next(iter(episodes.values()))
     truth = truth_px(first)
-    fig, ax = plt.subplots(figsize=(9, 8))
+    fig, ax = plt.subplots(figsize=(9, 9.5))
     _plan(ax, free, truth)
     ax.plot(*truth.T, "k-", lw=2.5, label="ground truth")
     ax.plot(*truth[0], "ko", ms=9)
     ax.plot(*truth[-1], "kX", ms=12)
     for label, ep in episodes.items():
         xy = ep.estimates_px[:, :2]
-        c = COLOURS.get(label.split(" (kit")[0].split(" (paper")[0], None)
-        ax.plot(*xy.T, "-", lw=1.2, color=c, label=f"{label}: ATE {ep.summary()['ate_m']:.2f} m")
+        c, ls = STYLES.get(label, (None, "-"))
+        ax.plot(*xy.T, ls, lw=1.4, color=c, label=f"{label}: ATE {ep.summary()['ate_m']:.2f} m")
         ax.plot(*xy[-1], "X", ms=10, color=c)
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2, fontsize=8, framealpha=0.9)
     ax.set_title(title)
     fig.tight_layout()
     return fig
