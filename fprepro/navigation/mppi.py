@@ -235,7 +235,7 @@ class Mppi:
         index = self._index(_check_path(path))
         controls, eps = self._sample()
         states = rollout(pose, controls, cfg.dt)
-        costs = self._costs(states, eps, index, index.lookahead(pose[:2], cfg.lookahead_m), obstacles)
+        costs = self._costs(states, eps, index, index.lookahead(pose[:2], self.reach), obstacles)
         weights = np.exp(-(costs - costs.min()) / cfg.temperature)
         weights /= weights.sum()
         self.nominal = self._clip(self.nominal + np.tensordot(weights, eps, axes=1))
@@ -243,6 +243,15 @@ class Mppi:
         v, w = self.nominal[0]
         self.nominal = np.vstack([self.nominal[1:], self.nominal[-1:]])
         return float(v), float(w)
+
+    @property
+    def reach(self) -> float:
+        """How far along the path the progress target lies: ``lookahead_m``, but at least what the horizon
+        covers at ``v_max``.  The progress cost pulls the *terminal* state onto that point, so the best
+        speed is reach / (T dt): a shorter reach would cap the robot below ``v_max`` (1 m over a 2.5 s
+        horizon: 0.4 m/s)."""
+        cfg = self.config
+        return max(cfg.lookahead_m, cfg.v_max * cfg.horizon * cfg.dt)
 
     def _index(self, path: np.ndarray) -> _PathIndex:
         if self._path is None or self._path.key != (path.shape, path.tobytes()):
