@@ -9,20 +9,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from fprepro.eval.localization import Episode
+from fprepro.plotting import plan_view
 
 STYLES = {"AMCL (s=1.0)": ("tab:blue", "-"), "AMCL (s=0.5)": ("tab:orange", "-"), "Li et al. (s=0.5)": ("tab:brown", "-"),
           "AMCL (s=2.0)": ("tab:purple", "-"), "Li et al. (s=2.0)": ("tab:pink", "-"),
           "Ours (paper's filter)": ("darkred", "--"), "Ours (kit: outlier floor + sensor resetting)": ("tab:red", "-"),
           "AMCL (s=1.0), clutter-free laser [diagnostic]": ("tab:cyan", ":")}
-
-
-def _plan(ax, free: np.ndarray, xy_px: np.ndarray, margin: float = 40.0) -> None:
-    ax.imshow(free, cmap="gray", vmin=0, vmax=1.6)
-    lo, hi = xy_px.min(0) - margin, xy_px.max(0) + margin
-    ax.set_xlim(max(lo[0], 0), min(hi[0], free.shape[1]))
-    ax.set_ylim(min(hi[1], free.shape[0]), max(lo[1], 0))
-    ax.set_xticks([])
-    ax.set_yticks([])
 
 
 def truth_px(ep: Episode) -> np.ndarray:
@@ -34,7 +26,7 @@ def draw_trajectories(free: np.ndarray, episodes: dict[str, Episode], title: str
     first = next(iter(episodes.values()))
     truth = truth_px(first)
     fig, ax = plt.subplots(figsize=(9, 9.5))
-    _plan(ax, free, truth)
+    plan_view(ax, free, truth)
     ax.plot(*truth.T, "k-", lw=2.5, label="ground truth")
     ax.plot(*truth[0], "ko", ms=9)
     ax.plot(*truth[-1], "kX", ms=12)
@@ -56,7 +48,7 @@ def draw_particles(free: np.ndarray, ep: Episode, title: str = ""):
     truth = truth_px(ep)
     for ax, f in zip(np.atleast_1d(axes), frames):
         particles, hyps = ep.snapshots[f]
-        _plan(ax, free, np.vstack([truth[f:f + 1], particles[:, :2]]), margin=30.0)
+        plan_view(ax, free, np.vstack([truth[f:f + 1], particles[:, :2]]), margin=30.0)
         ax.plot(*particles[:, :2].T, ".", ms=1.5, color="0.35", alpha=0.5)
         for h in hyps:
             ax.plot(h.pose.x, h.pose.y, "r+", ms=10, mew=2)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fprepro.graph.hierarchical import FLOORPLAN, INTERLAYER, WAYPOINT, AugmentResult, HierarchicalGraph
+from fprepro.plotting import plan_view
 
 STYLE = {FLOORPLAN: dict(color="tab:blue", lw=1.2), WAYPOINT: dict(color="tab:orange", lw=1.6),
          INTERLAYER: dict(color="0.55", lw=0.7, ls="--")}
@@ -20,7 +21,7 @@ def draw_hierarchical(ax, free: np.ndarray, h: HierarchicalGraph, path: list | N
                       focus: np.ndarray | None = None, margin: float = 60.0) -> None:
     """Fig. 8: floorplan layer (blue), waypoint layer (orange), interlayer edges (dashed), a node path (red)."""
     from matplotlib.collections import LineCollection   # matplotlib only when drawing
-    ax.imshow(free, cmap="gray", vmin=0, vmax=1.5)
+    plan_view(ax, free, focus, margin)
     for layer in (INTERLAYER, FLOORPLAN, WAYPOINT):
         seg = _segments(h, layer)
         if len(seg):
@@ -33,25 +34,14 @@ def draw_hierarchical(ax, free: np.ndarray, h: HierarchicalGraph, path: list | N
     if path:
         xy = np.array([[h.graph.nodes[n]["x"], h.graph.nodes[n]["y"]] for n in path])
         ax.plot(*xy.T, "-", color="tab:red", lw=2.5, zorder=4, label="A* path on H")
-    _finish(ax, focus, margin)
-
-
-def _finish(ax, focus: np.ndarray | None, margin: float) -> None:
-    """Zoom to ``focus`` points (pixels) with a margin, no ticks, the legend."""
-    if focus is not None and len(focus):
-        lo, hi = focus.min(0) - margin, focus.max(0) + margin
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(hi[1], lo[1])
-    ax.set_xticks([])
-    ax.set_yticks([])
     ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
 
 
 def draw_augmentation(ax, free: np.ndarray, before: HierarchicalGraph, after: HierarchicalGraph,
                       result: AugmentResult, subgraph_px: np.ndarray, margin: float = 50.0) -> None:
     """Fig. 9: the subgraph in the floorplan frame (+), and the waypoint nodes added, merged, removed."""
-    ax.imshow(free, cmap="gray", vmin=0, vmax=1.5)
     _, old = before.layer_xy(WAYPOINT)
+    plan_view(ax, free, np.vstack([subgraph_px, old]) if len(old) else subgraph_px, margin)
     if len(old):
         ax.scatter(*old.T, s=14, marker="s", color="0.6", label=f"waypoint nodes before ({len(old)})")
     ax.scatter(*subgraph_px.T, s=30, marker="+", color="tab:purple", label=f"subgraph nodes ({len(subgraph_px)})")
@@ -63,4 +53,4 @@ def draw_augmentation(ax, free: np.ndarray, before: HierarchicalGraph, after: Hi
         if len(xy):
             ax.scatter(*xy.T, s=40, marker="s", facecolors="none", edgecolors=colour, linewidths=2,
                        label=f"{label} ({len(xy)})", zorder=4)
-    _finish(ax, np.vstack([subgraph_px, old]) if len(old) else subgraph_px, margin)
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.9)

@@ -5,11 +5,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from fprepro.localization.dataset import PlanScans, render
+from fprepro.plotting import bare
 
-
-def _bare(ax) -> None:
-    ax.set_xticks([])
-    ax.set_yticks([])
 
 
 def draw_pairs(free: np.ndarray, ps: PlanScans, show: list[tuple[str, tuple[int, int]]], size: int = 64):
@@ -23,7 +20,7 @@ def draw_pairs(free: np.ndarray, ps: PlanScans, show: list[tuple[str, tuple[int,
         ims = render(ps.ranges[[i, j]], ps.max_range, None, size)
         for t, ax in enumerate(axes[row, col:col + 2]):
             ax.imshow(ims[t], cmap="gray")
-            _bare(ax)
+            bare(ax)
         axes[row, col].set_title(f"{kind}: IoU {ps.iou[i, j]:.2f}")
     axes[0, 0].set_title("pair poses (green positive, red negative)")
     fig.tight_layout()
@@ -38,7 +35,7 @@ def draw_corruptions(clean: np.ndarray, noisy: np.ndarray):
         axes[0, i].imshow(clean[i], cmap="gray")
         axes[1, i].imshow(noisy[i], cmap="gray")
         for ax in axes[:, i]:
-            _bare(ax)
+            bare(ax)
     axes[0, 0].set_ylabel("virtual scan")
     axes[1, 0].set_ylabel("corrupted")
     fig.tight_layout()
@@ -80,7 +77,7 @@ def draw_node_regions(ax, free: np.ndarray, node_xy: np.ndarray, ref_xy: np.ndar
     ax.scatter(*ref_xy.T, c=owner % 10, cmap="tab10", s=5)
     ax.scatter(*node_xy.T, c=np.arange(len(node_xy)) % 10, cmap="tab10", s=60, edgecolors="k", marker="o")
     ax.set_title(f"{name}: {len(node_xy)} FTG nodes, {len(ref_xy)} region references")
-    _bare(ax)
+    bare(ax)
 
 
 def draw_topk(ax, curves: dict[str, dict], nodes_only: dict[str, dict], paper_k10: float = 0.9):

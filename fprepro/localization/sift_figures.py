@@ -7,11 +7,8 @@ import numpy as np
 
 from fprepro.geometry import Similarity2D
 from fprepro.localization.sift_pose import ScanFeatures, match_features
+from fprepro.plotting import bare
 
-
-def _bare(ax) -> None:
-    ax.set_xticks([])
-    ax.set_yticks([])
 
 
 def inlier_mask(pts_obs: np.ndarray, pts_ref: np.ndarray, h_img: Similarity2D | None,
@@ -37,7 +34,7 @@ def draw_matches(ax, ref: ScanFeatures, obs: ScanFeatures, h_img: Similarity2D |
         ax.plot([ur, uo], [vr, vo], "-", color="red" if k else "0.7", lw=1.0 if k else 0.5, alpha=1.0 if k else 0.6)
     ax.set_title(f"{titles[0]}  |  {titles[1]}: {len(ref.keypoints)} and {len(obs.keypoints)} keypoints, "
                  f"{int(keep.sum())} inlier matches of {len(keep)}", fontsize=9)
-    _bare(ax)
+    bare(ax)
     return int(keep.sum())
 
 
@@ -52,7 +49,7 @@ def draw_overlay(ax, obs: ScanFeatures, ref: ScanFeatures, h_img: Similarity2D |
     rgb = np.stack([a, b, a], axis=2).astype(np.float32) * 0.9
     ax.imshow(rgb)
     ax.set_title(title, fontsize=9)
-    _bare(ax)
+    bare(ax)
 
 
 def draw_iou_histogram(ax, iou_correct: np.ndarray, iou_wrong: np.ndarray, threshold: float,

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from fprepro.navigation.mppi import Mppi, ObstacleField
+from fprepro.plotting import plan_view
 
 
 def draw_rollouts(ax, mppi: Mppi, field: ObstacleField, path: np.ndarray, trajectory: np.ndarray) -> None:
@@ -26,18 +27,11 @@ def draw_rollouts(ax, mppi: Mppi, field: ObstacleField, path: np.ndarray, trajec
 def draw_episodes(ax, free: np.ndarray, trajectories: dict[str, np.ndarray], start_px, goal_px,
                   margin: float = 60.0) -> None:
     """Each method's driven trajectory (floorplan pixels) from start (circle) to goal (star)."""
-    ax.imshow(free, cmap="gray", vmin=0, vmax=1.5)
-    pts = [np.asarray(start_px, float)[None], np.asarray(goal_px, float)[None]]
+    ends = np.array([start_px, goal_px], float)
+    plan_view(ax, free, np.vstack([ends] + [xy for xy in trajectories.values() if len(xy)]), margin)
     for label, xy in trajectories.items():
         if len(xy):
             ax.plot(*xy.T, "-", lw=1.8, label=label)
-            pts.append(xy)
     ax.plot(*start_px, "ko", ms=8)
     ax.plot(*goal_px, "k*", ms=14)
-    allp = np.vstack(pts)
-    lo, hi = allp.min(0) - margin, allp.max(0) + margin
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(hi[1], lo[1])
-    ax.set_xticks([])
-    ax.set_yticks([])
     ax.legend(loc="upper left", fontsize=8)
