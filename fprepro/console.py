@@ -74,3 +74,10 @@ def interact(function, **controls):
         return None
     import ipywidgets   # notebook-only dependency, loaded when a widget is really shown
     return ipywidgets.interact(function, **controls)
+
+
+def add_table_arguments(parser) -> None:
+    """``--profile``, ``--seeds`` and ``--json`` of the table commands (:func:`run_table_command`)."""
+    parser.add_argument("--profile", choices=("quick", "full"), default="quick")
+    parser.add_argument("--seeds", type=int, default=1, metavar="N")
+    parser.add_argument("--json", action="store_true", help="print the table as one JSON object")

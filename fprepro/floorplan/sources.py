@@ -62,3 +62,19 @@ def open_floorplan(source: str, threshold: float | None = None, base: Path | str
     if base is not None and (Path(base) / source).exists():
         return load_floorplan(Path(base) / source, threshold)
     return load_floorplan(source, threshold)
+
+
+def add_world_arguments(parser, scene_help: str, generated: str) -> None:
+    """``--scene NAME | --floorplan IMAGE`` (one of them) and ``--meters-per-pixel S``, for the commands that
+    drive a robot in a world; ``generated`` says what is made up for a user's floorplan."""
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--scene", help=scene_help)
+    where.add_argument("--floorplan", metavar="IMAGE", help=f"{SOURCE_HELP}; {generated}")
+    parser.add_argument("--meters-per-pixel", dest="sim_scale", type=float, metavar="S",
+                        help="true scale of --floorplan (simulator and evaluator only)")
+
+
+def check_world_arguments(args) -> None:
+    """A user floorplan needs the world's true scale (for the simulator and the evaluator only)."""
+    if args.floorplan and args.sim_scale is None:
+        raise FpreproError("--floorplan needs --meters-per-pixel (the world's true scale, for the simulator)")

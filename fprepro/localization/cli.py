@@ -18,9 +18,9 @@ import sys
 import time
 from pathlib import Path
 
-from fprepro.console import run_table_command
+from fprepro.console import add_table_arguments, run_table_command
 from fprepro.errors import FpreproError
-from fprepro.floorplan.sources import SOURCE_HELP, open_floorplan
+from fprepro.floorplan.sources import SOURCE_HELP, add_world_arguments, check_world_arguments, open_floorplan
 from fprepro.paths import DATA, results_dir
 
 # The stage modules (torch, pybullet) load inside the commands, so that ``python -m fprepro --help`` and
@@ -61,11 +61,7 @@ def _localize_parser(sub) -> None:
                        description="Record (or load from the cache) a route driven in the cluttered pybullet world, "
                                    "replay it with one localization method and report ATE / RPE against the truth. "
                                    "Ours is never told the scale; AMCL and Li et al. get --scale times the true one.")
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--scene", help="catalogue scene with a declared route (hm3d_1, hm3d_5, hm3d_9)")
-    where.add_argument("--floorplan", metavar="IMAGE", help=SOURCE_HELP + "; a seeded route is generated")
-    p.add_argument("--meters-per-pixel", dest="sim_scale", type=float, metavar="S",
-                   help="true scale of --floorplan (simulator and evaluator only)")
+    add_world_arguments(p, "catalogue scene with a declared route (hm3d_1, hm3d_5, hm3d_9)", "a seeded route is generated")
     p.add_argument("--method", choices=("ours", "amcl", "li"), default="ours")
     p.add_argument("--scale", type=float, default=None, metavar="F",
                    help="AMCL / Li: the map scale handed over, as a multiple of the true one (default 1.0)")
@@ -86,9 +82,7 @@ def _localize_parser(sub) -> None:
     t = sub.add_parser("table2", help="Table II: ATE / RPE of every method on the evaluation scenes (paper IV-B.2)",
                        description="Replay the recorded evaluation routes with AMCL (s = 1.0, 0.5, 2.0), Li et al. "
                                    "(s = 0.5, 2.0) and ours; write results/tables/table2_PROFILE.{json,md}.")
-    t.add_argument("--profile", choices=("quick", "full"), default="quick")
-    t.add_argument("--seeds", type=int, default=1, metavar="N")
-    t.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    add_table_arguments(t)
     t.set_defaults(func=run_table2)
 
 
@@ -97,8 +91,7 @@ def _check_localize_args(args) -> None:
         raise FpreproError("--scale is for AMCL and Li et al.; ours is never told the scale")
     if args.scale is not None and not args.scale > 0:
         raise FpreproError(f"--scale must be a positive multiple of the true scale, got {args.scale}")
-    if args.floorplan and args.sim_scale is None:
-        raise FpreproError("--floorplan needs --meters-per-pixel (the world's true scale, for the simulator)")
+    check_world_arguments(args)
     if args.kidnap_at is not None and not args.kidnap_at > 0:
         raise FpreproError(f"--kidnap-at must be a positive time in seconds, got {args.kidnap_at}")
     if args.method == "ours" and args.recovery is not None:

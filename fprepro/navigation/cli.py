@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import json
 
-from fprepro.console import run_table_command
+from fprepro.console import add_table_arguments, run_table_command
 from fprepro.errors import FpreproError
-from fprepro.floorplan.sources import SOURCE_HELP
+from fprepro.floorplan.sources import add_world_arguments, check_world_arguments
 
 METHOD_NAMES = ("ours", "slam", "fp-grid", "fp-nodes")
 
@@ -14,11 +14,7 @@ def add_commands(sub) -> None:
     p = sub.add_parser("navigate", help="point-goal navigation in the cluttered world: ours or a baseline (Table III)",
                        description="Run a scene's point-goal routes in sequence (the map persists between routes) "
                                    "with one method and report SR, SPL and SPL_first.")
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--scene", help="catalogue scene with declared nav_routes (hm3d_1, hm3d_5, hm3d_9)")
-    where.add_argument("--floorplan", metavar="IMAGE", help=SOURCE_HELP + "; seeded routes are generated")
-    p.add_argument("--meters-per-pixel", dest="sim_scale", type=float, metavar="S",
-                   help="true scale of --floorplan (simulator and evaluator only)")
+    add_world_arguments(p, "catalogue scene with declared nav_routes (hm3d_1, hm3d_5, hm3d_9)", "seeded routes are generated")
     p.add_argument("--method", choices=METHOD_NAMES, default="ours")
     p.add_argument("--pose", choices=("truth", "estimated"), default="truth",
                    help="truth: ground-truth odometry handed to the robot, as in the paper (default)")
@@ -30,9 +26,7 @@ def add_commands(sub) -> None:
     t = sub.add_parser("table3", help="Table III: SR / SPL / SPL_first of ours and the baselines (paper IV-C)",
                        description="Run every method on the evaluation scenes' routes; write "
                                    "results/tables/table3_PROFILE.{json,md}.")
-    t.add_argument("--profile", choices=("quick", "full"), default="quick")
-    t.add_argument("--seeds", type=int, default=1, metavar="N")
-    t.add_argument("--json", action="store_true")
+    add_table_arguments(t)
     t.set_defaults(func=run_table3)
 
 
@@ -41,8 +35,7 @@ def run_navigate(args) -> int:
         raise FpreproError("--pose estimated is not built in this version of the kit; use --pose truth")
     if args.routes is not None and args.routes < 1:
         raise FpreproError(f"--routes must be at least 1, got {args.routes}")
-    if args.floorplan and args.sim_scale is None:
-        raise FpreproError("--floorplan needs --meters-per-pixel (the world's true scale, for the simulator)")
+    check_world_arguments(args)
     # heavy (pybullet): loaded only when the command runs
     from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes
     from fprepro.sim.config import load_environment
