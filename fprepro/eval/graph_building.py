@@ -15,16 +15,15 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 
-from fprepro.eval.recording import DRIVER_LOOKAHEAD_M, drive_path
+from fprepro.eval.recording import route_follower, route_start
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.sources import open_floorplan
-from fprepro.geometry import Pose2D, Similarity2D, odometry_to_floorplan, pixels_to_meters
+from fprepro.geometry import Pose2D, Similarity2D, odometry_to_floorplan
 from fprepro.graph.hierarchical import AugmentResult, HierarchicalGraph
 from fprepro.paths import REPO
 from fprepro.perception.occupancy import FlatMap
 from fprepro.perception.pipeline import Perception
 from fprepro.sim.config import Environment, load_environment
-from fprepro.sim.driver import PathFollower
 from fprepro.sim.simulation import make_simulation
 
 
@@ -59,13 +58,10 @@ def grow_along_route(scene: str, frames: int, every: int = 5, seed: int = 0,
     env = env or load_environment()
     sc = env.scene(scene)
     plan = open_floorplan(sc.source, base=REPO)
-    places = np.asarray(sc.route, float)
-    heading = float(np.arctan2(*(places[1] - places[0])[::-1]))
     mpp = sc.true_meters_per_pixel
     steps = []
-    with make_simulation(plan, mpp, Pose2D(*places[0], heading), sc.clutter, seed, env, sc.wall_height) as sim:
-        follower = PathFollower(drive_path(sim, pixels_to_meters(places[1:], mpp), env.robot.radius),
-                                lookahead=DRIVER_LOOKAHEAD_M)
+    with make_simulation(plan, mpp, route_start(sc.route), sc.clutter, seed, env, sc.wall_height) as sim:
+        follower = route_follower(sim, sc.route, env.robot.radius)
         perception = Perception.from_environment(env)
         perception.step(sim.observe(), waypoints=False)
         for k in range(frames):

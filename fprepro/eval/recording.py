@@ -110,7 +110,22 @@ def recording_key(spec: RouteSpec, env: Environment) -> str:
     return config_hash({"kind": "recording-v1", "spec": asdict(spec), "robot": asdict(env.robot),
                         "lidar": asdict(env.lidar), "odometry": asdict(env.odometry),
                         "perception": asdict(env.perception),
-                        "code": code_version(*RECORDING_SOURCES, record_route)})
+                        "code": code_version(*RECORDING_SOURCES, record_route, route_start, route_follower, drive_path,
+                                             kidnap_pose)})
+
+
+def route_start(places_px) -> Pose2D:
+    """Where a route starts (floorplan pixels): at its first place, heading to the second."""
+    places = np.asarray(places_px, float)
+    d = places[1] - places[0]
+    return Pose2D(float(places[0, 0]), float(places[0, 1]), float(np.arctan2(d[1], d[0])))
+
+
+def route_follower(sim, places_px, radius: float) -> PathFollower:
+    """The scripted driver for a route: the collision-free path from the robot through the places after
+    the first (world metres), followed with :data:`DRIVER_LOOKAHEAD_M`."""
+    places_m = pixels_to_meters(np.asarray(places_px, float)[1:], sim.world.meters_per_pixel)
+    return PathFollower(drive_path(sim, places_m, radius), lookahead=DRIVER_LOOKAHEAD_M)
 
 
 def drive_path(sim, places_m: np.ndarray, radius: float) -> np.ndarray:
@@ -131,20 +146,16 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
         raise FpreproError(f"{spec.name}: a route needs at least two places")
     if spec.odometry_scale != 1.0:
         env = replace(env, odometry=type(env.odometry)(*(spec.odometry_scale * a for a in asdict(env.odometry).values())))
-    places = np.asarray(spec.places_px, float)
-    first, second = places[0], places[1]
-    heading = float(np.arctan2(second[1] - first[1], second[0] - first[0]))
     rows = {k: [] for k in ("stamps", "outer", "outer_hit", "slice", "slice_hit", "odometry", "truth")}
     p = env.perception
-    with make_simulation(_plan(spec), spec.meters_per_pixel, Pose2D(*first, heading), spec.clutter, spec.seed, env,
+    with make_simulation(_plan(spec), spec.meters_per_pixel, route_start(spec.places_px), spec.clutter, spec.seed, env,
                          spec.wall_height) as sim:
-        waypoints = drive_path(sim, pixels_to_meters(places[1:], spec.meters_per_pixel), env.robot.radius)
+        follower = route_follower(sim, spec.places_px, env.robot.radius)
         sim.observe()                                   # frame 0 resets the odometry; it is not recorded
         blocked, kidnap_frame = False, None
-        follower = PathFollower(waypoints, lookahead=DRIVER_LOOKAHEAD_M)
         for frame in range(spec.max_frames):
             if spec.kidnap_at_s is not None and kidnap_frame is None and sim.time >= spec.kidnap_at_s:
-                pose, follower.index = kidnap_pose(sim, waypoints, follower.index)
+                pose, follower.index = kidnap_pose(sim, follower.path, follower.index)
                 sim.teleport(pose)
                 kidnap_frame = frame
             v, w, done = follower.command(sim.robot.pose)
