@@ -59,10 +59,13 @@ def spl(results: list[RouteResult]) -> float:
     return float(np.mean([r.success * r.shortest_m / max(r.path_m, r.shortest_m) for r in results]))
 
 
-def geodesic_m(sim, start_px: np.ndarray, goal_px: np.ndarray, radius_m: float) -> float:
-    """Shortest path (m) on the true free space with clutter, eroded by the robot radius."""
-    mpp = sim.world.meters_per_pixel
-    cs = configuration_space(sim.world.free_with_clutter(), radius_m / mpp)
+def robot_cspace(sim, radius_m: float) -> np.ndarray:
+    """The true free space with clutter, eroded by the robot radius (floorplan pixels; evaluator side)."""
+    return configuration_space(sim.world.free_with_clutter(), radius_m / sim.world.meters_per_pixel)
+
+
+def geodesic_m(cs: np.ndarray, start_px: np.ndarray, goal_px: np.ndarray, meters_per_pixel: float) -> float:
+    """Shortest path (m) between two points (pixels) on the configuration space ``cs`` (:func:`robot_cspace`)."""
     (sc, sr), (gc, gr) = np.floor(start_px).astype(int), np.floor(goal_px).astype(int)
     if not (cs[sr, sc] and cs[gr, gc]):
         raise FpreproError(f"route {tuple(start_px)} -> {tuple(goal_px)} px: start or goal where the robot "
@@ -72,7 +75,7 @@ def geodesic_m(sim, start_px: np.ndarray, goal_px: np.ndarray, radius_m: float) 
     if not np.isfinite(costs[gr, gc]):
         raise FpreproError(f"route {tuple(start_px)} -> {tuple(goal_px)} px: the goal cannot be reached")
     path = string_pulled(np.array(mcp.traceback((gr, gc)), float)[:, ::-1] + 0.5, cs)
-    return float(np.hypot(*np.diff(path, axis=0).T).sum() * mpp)
+    return float(np.hypot(*np.diff(path, axis=0).T).sum() * meters_per_pixel)
 
 
 def _visible(a: np.ndarray, b: np.ndarray, free: np.ndarray) -> bool:
@@ -99,7 +102,7 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
     """One point-goal route with the truth pose source (see the module docstring)."""
     mpp = sim.world.meters_per_pixel
     start_px, goal_px = np.asarray(start_px, float), np.asarray(goal_px, float)
-    shortest = geodesic_m(sim, start_px, goal_px, env.robot.radius)
+    shortest = geodesic_m(robot_cspace(sim, env.robot.radius), start_px, goal_px, mpp)
     heading = float(np.arctan2(goal_px[1] - start_px[1], goal_px[0] - start_px[0]))
     sim.teleport(Pose2D(start_px[0] * mpp, start_px[1] * mpp, heading))
     sim.observe()                                             # drop the odometry of the teleport
@@ -154,6 +157,7 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     if len(nodes) < 2:
         raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive")
     xy = np.array([[graph.nodes[k]["x"], graph.nodes[k]["y"]] for k in nodes], float) + 0.5
+    cs = robot_cspace(sim, radius_m)
     rng = np.random.default_rng(seed)
     here = xy[rng.integers(len(xy))]
     routes = []
@@ -165,7 +169,7 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
         if not min_m * 0.7 <= d <= max_m:
             continue
         try:
-            g = geodesic_m(sim, here, cand, radius_m)
+            g = geodesic_m(cs, here, cand, mpp)
         except FpreproError:
             continue
         if min_m <= g <= max_m:

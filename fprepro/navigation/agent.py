@@ -57,6 +57,8 @@ class NavigationAgent:
     last_plan_t: float = field(init=False, default=-np.inf)
     plans: int = field(init=False, default=0)
     plan_failures: int = field(init=False, default=0)
+    _fixed: WeightedGraphPlanner | GridPlanner | None = field(init=False, default=None, repr=False)
+    _fixed_ppm: float | None = field(init=False, default=None, repr=False)    # the scale _fixed was made at
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -73,9 +75,17 @@ class NavigationAgent:
                    Mppi(config, np.random.default_rng([seed, 23])))
 
     # -- global planning
+    def _graph_planner(self) -> WeightedGraphPlanner:
+        """Ours: a planner on ``H`` as it is now; F Node Only: one planner on the fixed floorplan layer."""
+        if self.method == "ours":
+            return WeightedGraphPlanner(self.graph.graph, self.nav.floorplan_weight)
+        if self._fixed is None:
+            self._fixed = WeightedGraphPlanner(self.graph.floorplan_layer(), self.nav.floorplan_weight)
+        return self._fixed
+
     def _graph_plan(self, pose_px: Pose2D, goal_px: np.ndarray) -> tuple[np.ndarray | None, list]:
-        g = self.graph.graph if self.method == "ours" else self.graph.floorplan_layer()
-        planner = WeightedGraphPlanner(g, self.nav.floorplan_weight)
+        planner = self._graph_planner()
+        g = planner.graph
         nodes = planner.node_path(np.array([pose_px.x, pose_px.y]), goal_px)
         if nodes is None:
             return None, []
@@ -83,8 +93,12 @@ class NavigationAgent:
         return np.vstack([xy, goal_px[None]]), [g.nodes[n]["layer"] for n in nodes]
 
     def _grid_plan(self, pose_px: Pose2D, goal_px: np.ndarray, ppm: float) -> np.ndarray | None:
-        blocked = inflate(~np.asarray(self.floorplan_free, bool), self.robot_radius_m * ppm)
-        return GridPlanner(~blocked, (0.0, 0.0), 1.0).plan(np.array([pose_px.x, pose_px.y]), goal_px)
+        """Floorplan Grid: A* on the plan inflated by the robot radius at scale ``ppm`` (inflated again only
+        when the scale changes)."""
+        if self._fixed is None or self._fixed_ppm != ppm:
+            blocked = inflate(~np.asarray(self.floorplan_free, bool), self.robot_radius_m * ppm)
+            self._fixed, self._fixed_ppm = GridPlanner(~blocked, (0.0, 0.0), 1.0), ppm
+        return self._fixed.plan(np.array([pose_px.x, pose_px.y]), goal_px)
 
     def _slam_plan(self, odom: Pose2D, goal_odom: np.ndarray) -> np.ndarray | None:
         """A* on the SLAM grid inflated by the robot radius; if that finds nothing (the robot squeezed
