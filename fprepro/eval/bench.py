@@ -37,26 +37,24 @@ def run(args) -> dict:
     from fprepro.localization.amcl import Amcl
     from fprepro.localization.encoder import load_encoder
     from fprepro.localization.localizer import ScalelessLocalizer
-    from fprepro.localization.sift_pose import node_candidates
     if args.frames < 10:
         raise FpreproError(f"--frames must be at least 10, got {args.frames}")
     torch.set_num_threads(2)
     encoder = load_encoder()
     setup = setup_scene(scene_route(args.scene, "quick"), encoder)
-    rec, fp = setup.rec, setup.prepared
+    rec = setup.rec
     n = min(args.frames, len(rec.robot))
     s = rec.truth.meters_per_pixel
     p = start_pose_m(rec, 0)
-    loc = ScalelessLocalizer(fp, encoder, np.random.default_rng(0))
+    loc = ScalelessLocalizer(setup.prepared, encoder, np.random.default_rng(0))
     loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
     parts = {"encode_rank": [], "sift": [], "filter": [], "step": []}
     for i in range(n):
         t0 = time.perf_counter()
         outer = rec.robot.outer_scan(i)
-        refs = fp.index.top_references(encoder.embed_scans([outer])[0], fp.config.k)
+        refs = loc.retrieve(outer)
         t1 = time.perf_counter()
-        cands = node_candidates(fp.graph, refs, use_regions=fp.config.region_samples > 0, config=fp.config.sift)
-        hyps = loc.estimator.estimate(outer, cands)
+        hyps = loc.fit(outer, refs)
         t2 = time.perf_counter()
         loc.filter_step(hyps, rec.robot.increment(i))
         t3 = time.perf_counter()

@@ -120,14 +120,21 @@ class ScalelessLocalizer:
         """No initial pose: particles uniform over the floorplan's free space."""
         self.pf.init_global(self.floorplan.plan.free)
 
-    def hypotheses(self, outer: Scan) -> list[PoseHypothesis]:
-        """III-C.1 + III-C.2 on one outer boundary: accepted similarity poses of the top-K nodes."""
+    def retrieve(self, outer: Scan) -> list[tuple]:
+        """III-C.1: the top-K nodes ``(node, score, reference)`` for one outer boundary."""
         fp = self.floorplan
-        query = self.encoder.embed_scans([outer])[0]
-        refs = fp.index.top_references(query, fp.config.k)
-        candidates = node_candidates(fp.graph, refs, use_regions=fp.config.region_samples > 0,
+        return fp.index.top_references(self.encoder.embed_scans([outer])[0], fp.config.k)
+
+    def fit(self, outer: Scan, retrieved: list[tuple]) -> list[PoseHypothesis]:
+        """III-C.2: the accepted similarity poses of the retrieved nodes."""
+        fp = self.floorplan
+        candidates = node_candidates(fp.graph, retrieved, use_regions=fp.config.region_samples > 0,
                                      config=fp.config.sift)
         return self.estimator.estimate(outer, candidates)
+
+    def hypotheses(self, outer: Scan) -> list[PoseHypothesis]:
+        """III-C.1 + III-C.2 on one outer boundary: accepted similarity poses of the top-K nodes."""
+        return self.fit(outer, self.retrieve(outer))
 
     def step(self, outer: Scan, increment: OdometryIncrement) -> LocalizationStep:
         """One frame: hypotheses from the outer boundary, then the filter (:meth:`filter_step`)."""

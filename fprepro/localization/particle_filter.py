@@ -93,6 +93,14 @@ def _pose_rows(hypotheses: Sequence[PoseHypothesis]) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- sensor model (III-C.3)
 
+def squared_mahalanobis(x: np.ndarray, mu: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """``(N, K)`` squared Mahalanobis distances of poses ``x`` ``(N, 3)`` to ``mu`` ``(K, 3)`` under
+    ``diag(sigma^2)`` (``sigma`` ``(3,)`` or ``(K, 3)``), heading residuals wrapped to ``(-pi, pi]``."""
+    d = x[:, None, :] - mu[None, :, :]
+    d[..., 2] = wrap_residual(d[..., 2])
+    return np.sum((d / np.broadcast_to(sigma, mu.shape)[None]) ** 2, axis=-1)
+
+
 def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """``log p(x)`` of the paper's equal-weight ``K``-Gaussian mixture at each particle.
 
@@ -107,9 +115,7 @@ def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndar
     s = np.broadcast_to(np.asarray(sigma, dtype=float), mu.shape)
     if not np.all(np.isfinite(s)) or np.any(s <= 0):
         raise FpreproError(f"mixture standard deviations must be positive, got {np.asarray(sigma).tolist()}")
-    d = x[:, None, :] - mu[None, :, :]                                     # (N, K, 3)
-    d[..., 2] = wrap_residual(d[..., 2])
-    maha = np.sum((d / s[None]) ** 2, axis=-1)                             # (N, K)
+    maha = squared_mahalanobis(x, mu, s)                                   # (N, K)
     log_norm = -0.5 * (3 * LOG_2PI + np.sum(np.log(s ** 2), axis=-1))     # (K,) = -1/2 log((2pi)^3 det)
     return logsumexp(log_norm[None, :] - 0.5 * maha, axis=1) - np.log(len(mu))
 
@@ -472,10 +478,8 @@ class ParticleFilter:
         mu = _pose_rows(hypotheses)
         agree = np.zeros(len(mu), bool)
         if self._agreeing is not None and len(self._agreeing):
-            d = (mu[:, None, :] - self._agreeing[None, :, :])
-            d[..., 2] = wrap_residual(d[..., 2])
-            maha = np.sqrt(np.sum((d / self._spread(ppm)) ** 2, axis=-1)).min(axis=1)
-            agree = maha <= self.config.agree_sigmas
+            maha = squared_mahalanobis(mu, self._agreeing, self._spread(ppm)).min(axis=1)
+            agree = maha <= self.config.agree_sigmas ** 2
         if agree.any():
             self.lost_count, self._agreeing = self.lost_count + 1, mu[agree]
         else:
@@ -565,8 +569,6 @@ class ParticleFilter:
         if not hypotheses:
             return []
         ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
-        d = self.particles[:, None, :] - _pose_rows(hypotheses)[None, :, :]
-        d[..., 2] = wrap_residual(d[..., 2])
-        maha = np.sum((d / self._spread(ppm)) ** 2, axis=-1)                       # (N, K)
+        maha = squared_mahalanobis(self.particles, _pose_rows(hypotheses), self._spread(ppm))   # (N, K)
         rel = logsumexp(self.log_weights[:, None] - 0.5 * maha, axis=0)            # (K,) log mean of exp(-maha/2)
         return [h for h, r in zip(hypotheses, rel) if r >= np.log(self.config.lost_likelihood)]
