@@ -88,6 +88,7 @@ class NavigationSpec:
     floorplan_weight: float = 10.0     # w^f: cost and heuristic factor on entering a floorplan node
     replan_period: float = 2.0         # global replanning every T seconds (and when the next node is a floorplan node)
     goal_tolerance: float = 0.4        # the robot stops this close to its goal (m): two robot radii
+    prune_blocked_edges: bool = True   # kit: drop edges of H the egocentric map shows blocked (False: the paper's H)
 
 
 @dataclass(frozen=True)

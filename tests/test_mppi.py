@@ -80,6 +80,28 @@ def test_avoids_a_box_on_the_path():
     assert np.abs(poses[:, 1]).max() > 0.45         # it really went round the box
 
 
+def _turn_round(heading_weight, steps=200):
+    """Steps until a robot facing away from its path (0.9 pi off) is 4.6 m along it (None: never)."""
+    mppi = Mppi(MppiConfig(heading_weight=heading_weight), np.random.default_rng(3))
+    goal = np.array([5.0, 0.0])
+    pose, dt = np.array([0.0, 0.0, 0.9 * np.pi]), mppi.config.dt
+    for k in range(steps):
+        v, w = mppi.command(pose, np.array([[0.0, 0.0], goal]))
+        pose = pose + np.array([v * np.cos(pose[2]) * dt, v * np.sin(pose[2]) * dt, w * dt])
+        if pose[0] > 4.6:
+            return k
+    return None
+
+
+def test_turns_round_on_the_spot_to_a_path_behind_it():
+    # turning 0.9 pi at w_max = 1.2 rad/s takes 2.4 s, then 4.6 m at <= 0.5 m/s: at least 116 steps
+    k = _turn_round(MppiConfig().heading_weight)
+    assert k is not None and 116 <= k <= 170, k
+    # without the heading term nothing rewards rotating in place: it is much slower to get going
+    slow = _turn_round(0.0)
+    assert slow is None or slow > k + 40, (slow, k)
+
+
 def test_commands_are_within_the_limits_and_the_nominal_is_shifted():
     cfg = MppiConfig()
     mppi = Mppi(cfg, np.random.default_rng(3))

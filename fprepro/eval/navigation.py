@@ -108,8 +108,7 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
     sim.observe()                                             # drop the odometry of the teleport
     perception = Perception.from_environment(env)
     perception.odom = sim.robot.pose                         # truth: odometry frame = world frame
-    agent.path_odom, agent.last_plan_t = None, -np.inf
-    agent.mppi.reset()
+    agent.reset_route()
     budget = BUDGET_FACTOR * shortest / agent.mppi.config.v_max + BUDGET_MARGIN_S
     prev, t, driven, success, traj = sim.robot.pose, 0.0, 0.0, False, []
     for k in range(int(np.ceil(budget / sim.period))):

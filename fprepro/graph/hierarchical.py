@@ -20,6 +20,15 @@ least ``d_min`` away, the node is **added**; nearer, it is **merged** (running m
 ``count`` + 1).  The subgraph's edges are carried over between the nodes they map to, new and moved nodes
 get their interlayer edge, and waypoint nodes on cells the egocentric map now holds occupied are
 **removed**.  ``d_min`` is set in metres and converted with the same scale.
+
+Beyond the paper (selectable, ``clearance_m``; 0 is the paper's rule): the planner's path joins the nodes
+by straight lines, but a subgraph edge is a GVD curve whose chord can cut a corner through clutter, and a
+floorplan edge can run through furniture the plan does not show.  With ``clearance_m > 0`` a waypoint
+edge whose straight segment passes closer than ``clearance_m`` to a cell the egocentric map holds
+occupied is removed too (the navigation agent passes the robot radius), and a floorplan or interlayer
+edge whose segment runs through an occupied cell is marked ``blocked`` (kept, so the floorplan layer stays
+connected, but the planner charges it ``w^f`` once more), so paths avoid segments the robot has seen
+blocked.
 """
 from __future__ import annotations
 
@@ -27,6 +36,7 @@ from dataclasses import dataclass, field
 
 import networkx as nx
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
 from fprepro.errors import FpreproError
@@ -44,6 +54,7 @@ class AugmentResult:
     merged: list = field(default_factory=list)
     removed: list = field(default_factory=list)
     edges_added: int = 0
+    edges_removed: int = 0
 
 
 def _xy(g: nx.Graph, nodes) -> np.ndarray:
@@ -99,12 +110,13 @@ class HierarchicalGraph:
 
     # -- III-D.2
     def augment(self, subgraph: nx.Graph, odom_to_fp: Similarity2D, d_min_m: float,
-                flat: FlatMap | None = None) -> AugmentResult:
+                flat: FlatMap | None = None, clearance_m: float = 0.0) -> AugmentResult:
         """One augmentation step with a waypoint subgraph in odometry metres (see the module docstring).
 
         ``odom_to_fp`` maps odometry metres to floorplan pixels (its scale is pixels per metre, so
         ``d_min_m`` becomes ``d_min_m * scale`` pixels); ``flat`` is the egocentric map of the same
-        frame, whose occupied cells remove the waypoint nodes on them.
+        frame, whose occupied cells remove the waypoint nodes on them (and, with ``clearance_m`` > 0, the
+        waypoint edges passing closer than that to them).
         """
         if not d_min_m > 0:
             raise FpreproError(f"d_min must be a positive distance in metres, got {d_min_m!r}")
@@ -123,6 +135,8 @@ class HierarchicalGraph:
         self._interlayer(sorted(set(result.added) | set(result.merged), key=str))
         if flat is not None:
             result.removed = self.remove_occupied(flat, odom_to_fp)
+            if clearance_m > 0:
+                result.edges_removed = self.remove_blocked_edges(flat, odom_to_fp, clearance_m)
         return result
 
     def _add_or_merge(self, snodes: list, sxy: np.ndarray, d_min_px: float, result: AugmentResult) -> dict:
@@ -175,3 +189,32 @@ class HierarchicalGraph:
         gone = [n for n, k in zip(wnodes, hit) if k]
         self.graph.remove_nodes_from(gone)
         return gone
+
+    def remove_blocked_edges(self, flat: FlatMap, odom_to_fp: Similarity2D, clearance_m: float,
+                             spacing_cells: float = 0.5) -> int:
+        """Remove the waypoint edges whose straight segment comes closer than ``clearance_m`` to a cell the
+        egocentric map ``flat`` holds occupied, and mark ``blocked`` the floorplan and interlayer edges whose
+        segment runs through an occupied cell (clearance under one cell: an obstacle on the line, not a narrow door; only
+        the parts of a segment on the map are judged)."""
+        edges = list(self.graph.edges)
+        need = np.array([clearance_m if self.graph.edges[e]["layer"] == WAYPOINT else flat.cell for e in edges])
+        if not edges or not flat.occupied.any():
+            return 0
+        clearance = distance_transform_edt(~flat.occupied) * flat.cell
+        a = flat.odom_to_cell(odom_to_fp.inverse().apply(_xy(self.graph, [u for u, _ in edges])))
+        b = flat.odom_to_cell(odom_to_fp.inverse().apply(_xy(self.graph, [v for _, v in edges])))
+        n = np.ceil(np.hypot(*(b - a).T) / spacing_cells).astype(int) + 1
+        owner = np.repeat(np.arange(len(edges)), n)
+        t = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(np.maximum(n - 1, 1), n)
+        col, row = np.floor(a[owner] + t[:, None] * (b - a)[owner]).astype(int).T
+        h, w = clearance.shape
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        close = np.zeros(len(edges), bool)
+        o = owner[inside]
+        close[o[clearance[row[inside], col[inside]] < need[o]]] = True
+        blocked = [e for e, c in zip(edges, close) if c]
+        self.graph.remove_edges_from([e for e in blocked if self.graph.edges[e]["layer"] == WAYPOINT])
+        for e in blocked:
+            if self.graph.has_edge(*e):
+                self.graph.edges[e]["blocked"] = True        # kept (the plan's promise), at a cost: see the planner
+        return len(blocked)

@@ -14,7 +14,8 @@ Frames: MPPI runs in the odometry frame (metres); global plans are made in the f
 the SLAM grid in the odometry frame) and moved with the similarity
 :func:`fprepro.geometry.odometry_to_floorplan` built from the pose source's pose and scale.  A global
 replan happens every ``replan_period`` seconds and, for the graph methods, as soon as the next node of
-the path is a floorplan node.  The pose source (truth handed over by the evaluator, or the robot's own
+the path becomes a floorplan node.  Every method shares one recovery (as nav2's behaviour tree backs up):
+when the robot has driven less than 0.15 m in 4 s it backs up for 1.5 s and replans.  The pose source (truth handed over by the evaluator, or the robot's own
 localization) is the caller's; the agent never reads ground truth itself.
 """
 from __future__ import annotations
@@ -37,6 +38,14 @@ from fprepro.sensors import NavigationSpec, PointCloud
 METHODS = ("ours", "fp-nodes", "fp-grid", "slam")
 SLAM_CELL_M = 0.1            # the SLAM baseline's grid cell (m), the egocentric map's
 SLAM_EXTENT_M = 80.0         # its side (m), centred on the first pose: any of the kit's buildings fits
+STALL_S, STALL_M = 4.0, 0.15  # stalled: less than STALL_M metres driven in the last STALL_S seconds
+RECOVERY_V, RECOVERY_S = -0.15, 1.5   # the recovery every method shares: back up this fast (m/s) this long (s), replan
+
+
+def _clear(a: np.ndarray, b: np.ndarray, field: ObstacleField, radius: float, step: float = 0.05) -> bool:
+    """Whether the segment ``a -> b`` (metres) keeps ``radius`` clearance in ``field``."""
+    n = int(np.ceil(np.hypot(*(b - a)) / step)) + 1
+    return bool(field.distance(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)).min() >= radius)
 
 
 @dataclass
@@ -57,6 +66,10 @@ class NavigationAgent:
     last_plan_t: float = field(init=False, default=-np.inf)
     plans: int = field(init=False, default=0)
     plan_failures: int = field(init=False, default=0)
+    recoveries: int = field(init=False, default=0)
+    _track: list = field(init=False, default_factory=list, repr=False)    # (t, x, y) odometry, the stall window
+    _recover_until: float = field(init=False, default=-np.inf, repr=False)
+    _next_floorplan: object = field(init=False, default=None, repr=False)  # the floorplan node that last triggered a replan
     _fixed: WeightedGraphPlanner | GridPlanner | None = field(init=False, default=None, repr=False)
     _fixed_ppm: float | None = field(init=False, default=None, repr=False)    # the scale _fixed was made at
 
@@ -70,7 +83,7 @@ class NavigationAgent:
                         mppi: MppiConfig | None = None) -> "NavigationAgent":
         """From anything with ``navigation`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`)."""
         r = env.robot
-        config = mppi or MppiConfig(robot_radius=r.radius)
+        config = mppi or env.mppi
         return cls(method, ftg, floorplan_free, env.navigation, r.radius, (r.floor_clearance, r.height),
                    Mppi(config, np.random.default_rng([seed, 23])))
 
@@ -138,20 +151,46 @@ class NavigationAgent:
             path = None if path_px is None else to_fp.inverse().apply(path_px)
         self.path_odom = path
 
-    def _next_is_floorplan(self, odom: Pose2D) -> bool:
-        """Whether the path's next node (the first not yet reached) is a floorplan node."""
+    def _next_floorplan_node(self, odom: Pose2D):
+        """The index of the path's next point (the first not yet reached) when it is a floorplan node, else None."""
         if not self.path_nodes or self.path_odom is None:
-            return False
+            return None
         d = np.hypot(*(self.path_odom[:len(self.path_nodes)] - [odom.x, odom.y]).T)
         i = int(np.argmin(d))
         nxt = min(i + 1, len(self.path_nodes) - 1) if d[i] < self.nav.goal_tolerance else i
-        return self.path_nodes[nxt] == FLOORPLAN
+        return tuple(np.round(self.path_odom[nxt], 2)) if self.path_nodes[nxt] == FLOORPLAN else None
+
+    def _should_replan(self, t: float, odom: Pose2D) -> bool:
+        """III-E: every ``replan_period`` seconds, and when the next node becomes a floorplan node (once per
+        such node: replanning at every frame while it stays next only makes the path flicker)."""
+        if t - self.last_plan_t <= 0.45:
+            return False
+        nxt = self._next_floorplan_node(odom)
+        new_floorplan = nxt is not None and nxt != self._next_floorplan
+        if nxt is not None:
+            self._next_floorplan = nxt
+        return self.path_odom is None or t - self.last_plan_t >= self.nav.replan_period or new_floorplan
+
+    def _stalled(self, t: float, odom: Pose2D) -> bool:
+        """Whether the robot moved less than ``STALL_M`` over the last ``STALL_S`` seconds."""
+        self._track.append((t, odom.x, odom.y))
+        while self._track and self._track[0][0] < t - STALL_S:
+            self._track.pop(0)
+        t0, x0, y0 = self._track[0]
+        return t - t0 >= STALL_S - 0.15 and np.hypot(odom.x - x0, odom.y - y0) < STALL_M
+
+    def reset_route(self) -> None:
+        """Forget the path, the stall window and MPPI's nominal sequence (the maps persist)."""
+        self.path_odom, self.path_nodes, self.last_plan_t = None, [], -np.inf
+        self._track, self._recover_until, self._next_floorplan = [], -np.inf, None
+        self.mppi.reset()
 
     # -- one frame
     def update_maps(self, result: PerceptionResult, cloud: PointCloud, to_fp: Similarity2D) -> None:
         """Grow ``H`` (ours) or the SLAM grid (slam) with this frame's perception."""
         if self.method == "ours" and result.waypoints is not None and len(result.waypoints):
-            self.graph.augment(result.waypoints.graph, to_fp, self.nav.d_min, result.flat)
+            clearance = self.robot_radius_m if self.nav.prune_blocked_edges else 0.0
+            self.graph.augment(result.waypoints.graph, to_fp, self.nav.d_min, result.flat, clearance)
         if self.method == "slam":
             odom = result.odom
             if self.slam is None:
@@ -172,12 +211,35 @@ class NavigationAgent:
         if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < self.nav.goal_tolerance:
             return 0.0, 0.0, True
         self.update_maps(result, cloud, to_fp)
-        if (self.path_odom is None or t - self.last_plan_t >= self.nav.replan_period
-                or self._next_is_floorplan(odom)) and t - self.last_plan_t > 0.45:
+        if t < self._recover_until:
+            return RECOVERY_V, 0.0, False
+        if self._stalled(t, odom):                     # pressed against something MPPI does not see a way past
+            self.recoveries += 1
+            self._recover_until, self._track, self.path_odom = t + RECOVERY_S, [], None
+            self.mppi.reset()
+            return RECOVERY_V, 0.0, False
+        if self._should_replan(t, odom):
             self.replan(t, odom, to_fp, np.asarray(goal_px, float))
         if self.path_odom is None:
             return 0.0, 0.3, False                     # no path: turn on the spot, look around, replan
         f = result.flat
-        v, w = self.mppi.command(odom.as_array(), np.vstack([[odom.x, odom.y], self.path_odom]),
-                                 ObstacleField(f.occupied, f.origin, f.cell))
+        field = ObstacleField(f.occupied, f.origin, f.cell)
+        v, w = self.mppi.command(odom.as_array(), self.path_ahead(np.array([odom.x, odom.y]), field), field)
         return v, w, False
+
+    def path_ahead(self, xy: np.ndarray, field: ObstacleField) -> np.ndarray:
+        """The global path from the robot at ``xy`` (odometry metres) on, for MPPI.
+
+        A graph path starts at the node nearest the robot, which is often behind it; MPPI would then
+        first drive back to that node.  Leading points are dropped while the robot is already past them
+        (its projection on the segment to the next point lies beyond the first) and the straight line
+        to the next point is clear by the robot radius in the egocentric map."""
+        path = self.path_odom
+        while len(path) >= 2:
+            a, b = path[0], path[1]
+            ab = b - a
+            past = float(np.dot(xy - a, ab)) > 0.0
+            if not (past and _clear(xy, b, field, self.robot_radius_m)):
+                break
+            path = path[1:]
+        return np.vstack([xy, path])

@@ -12,15 +12,20 @@ One :meth:`Mppi.command` call (Williams et al., "Information theoretic MPC", 201
    limits (the clipped difference is the noise used below).  Sample 0 is the nominal itself.
 2. **Roll out** the unicycle model from the current pose, for all samples at once (:func:`rollout`):
    ``x += v cos(theta) dt, y += v sin(theta) dt, theta += omega dt``.
-3. **Score** each rollout ``S_k = path + progress + obstacle + control``:
+3. **Score** each rollout ``S_k = path + progress + heading + obstacle + control``:
 
    - *path tracking* -- ``path_weight`` times the mean, over the ``T`` rolled-out states, of the
      distance to the nearest point of the global path densified to 5 cm (``scipy.spatial.cKDTree``);
    - *progress* -- ``progress_weight`` times the distance from the terminal state to the path point
      ``lookahead_m`` ahead (along the path) of the path point nearest the current pose, or to the
      path's end when that is closer;
-   - *obstacle* -- per state, ``collision_cost`` where the clearance ``d`` (distance to the nearest
-     occupied cell, :class:`ObstacleField`) is below ``robot_radius``, ``obstacle_weight *
+   - *heading* -- ``heading_weight`` times the mean, over the states, of the angle between the heading
+     and the bearing to that lookahead point (as nav2's path-angle critic).  Without it a robot facing
+     away from its path has no reason to turn on the spot: a rotation without translation changes no
+     other term, and every forward sample first moves away from the path, so MPPI stands still;
+   - *obstacle* -- per state, ``collision_cost * (2 - d / robot_radius)`` where the clearance ``d``
+     (distance to the nearest occupied cell, :class:`ObstacleField`) is below ``robot_radius`` (graded,
+     so a robot already too close, e.g. by the map's cell rounding, still prefers the way out), ``obstacle_weight *
      (inflation_m - (d - robot_radius)) / inflation_m`` inside the inflation band, zero beyond;
      averaged over the ``T`` states (a single colliding state still costs ``collision_cost / T``,
      far above everything else);
@@ -61,15 +66,16 @@ class MppiConfig:
     samples: int = 256              # K, sampled control sequences per command
     horizon: int = 25               # T, steps per rollout
     dt: float = 0.1                 # s per step
-    temperature: float = 0.3        # lambda of the weights exp(-(S - min S) / lambda)
-    gamma: float = 0.05             # weight of the control cost, separate from the temperature
+    temperature: float = 0.1        # lambda of the weights exp(-(S - min S) / lambda)
+    gamma: float = 0.015            # weight of the control cost, separate from the temperature
     noise_v: float = 0.25           # m/s, standard deviation of the sampled linear velocity
     noise_w: float = 0.6            # rad/s, standard deviation of the sampled angular velocity
     v_max: float = 0.5              # m/s
     v_min: float = 0.0              # m/s (0: the robot never drives backwards)
     w_max: float = 1.2              # rad/s, |omega| <= w_max
     path_weight: float = 5.0        # per metre of mean distance to the global path
-    progress_weight: float = 3.0    # per metre from the terminal state to the lookahead point
+    progress_weight: float = 10.0   # per metre from the terminal state to the lookahead point
+    heading_weight: float = 2.0     # per radian of mean heading error towards the lookahead point
     obstacle_weight: float = 20.0   # cost at the inner edge of the inflation band
     collision_cost: float = 1e4     # cost of a state closer than robot_radius to an obstacle
     inflation_m: float = 0.25       # width of the inflation band beyond robot_radius
@@ -89,6 +95,7 @@ class MppiConfig:
             ("w_max", self.w_max > 0, "> 0 rad/s"),
             ("path_weight", self.path_weight >= 0, ">= 0"),
             ("progress_weight", self.progress_weight >= 0, ">= 0"),
+            ("heading_weight", self.heading_weight >= 0, ">= 0"),
             ("obstacle_weight", self.obstacle_weight >= 0, ">= 0"),
             ("collision_cost", self.collision_cost >= 0, ">= 0"),
             ("inflation_m", self.inflation_m > 0, "> 0 m"),
@@ -212,6 +219,14 @@ class _PathIndex:
         return np.array([np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])])
 
 
+def _heading_error(states: np.ndarray, target: np.ndarray, near: float = 0.3) -> np.ndarray:
+    """``|theta - bearing to target|`` (rad, in [0, pi]) per state ``(..., 3)``; 0 within ``near`` m of the
+    target, where the bearing is meaningless."""
+    d = target - states[..., :2]
+    err = np.abs(np.angle(np.exp(1j * (np.arctan2(d[..., 1], d[..., 0]) - states[..., 2]))))
+    return np.where(np.hypot(d[..., 0], d[..., 1]) > near, err, 0.0)
+
+
 class Mppi:
     """MPPI local planner following a global path; keeps its nominal sequence between calls."""
 
@@ -272,11 +287,12 @@ class Mppi:
         return controls, controls - self.nominal
 
     def _costs(self, states, eps, index: _PathIndex, target, obstacles) -> np.ndarray:
-        """Cost ``S_k`` of every rollout: path tracking + progress + obstacle + control."""
+        """Cost ``S_k`` of every rollout: path tracking + progress + heading + obstacle + control."""
         cfg = self.config
         xy = states[:, 1:, :2]
         cost = cfg.path_weight * index.distance(xy).mean(axis=1)
         cost += cfg.progress_weight * np.hypot(*(xy[:, -1] - target).T)
+        cost += cfg.heading_weight * _heading_error(states[:, 1:], target).mean(axis=1)
         if obstacles is not None:
             cost += self._obstacle_cost(obstacles.distance(xy)).mean(axis=1)
         inv_var = np.divide(1.0, cfg.sigma ** 2, out=np.zeros(2), where=cfg.sigma > 0)
@@ -288,4 +304,5 @@ class Mppi:
         cfg = self.config
         band = cfg.obstacle_weight * (cfg.inflation_m - (d - cfg.robot_radius)) / cfg.inflation_m
         inflated = np.where(d < cfg.robot_radius + cfg.inflation_m, band, 0.0)
-        return np.where(d < cfg.robot_radius, cfg.collision_cost, inflated)
+        deeper = cfg.collision_cost * (2.0 - np.maximum(d, 0.0) / cfg.robot_radius)   # 1x at contact, 2x at the centre
+        return np.where(d < cfg.robot_radius, deeper, inflated)

@@ -10,7 +10,10 @@ works this out on a hand-made graph).  The heuristic is then not admissible: thi
 
 :class:`WeightedGraphPlanner` is a :class:`fprepro.stages.GlobalPlanner` (``plan(start_xy, goal_xy)``
 in floorplan pixels).  On the floorplan layer alone (:meth:`HierarchicalGraph.floorplan_layer`) it is the
-*F Node Only* baseline of Table III.  networkx's ``astar_path`` takes the callable weight and heuristic
+*F Node Only* baseline of Table III.  An edge marked ``blocked`` (seen through an obstacle,
+:meth:`HierarchicalGraph.remove_blocked_edges`) costs ``w^f`` times more.  Where ``H`` is not connected (edges the robot saw blocked were
+removed), the start is the nearest node of the goal node's component, so a stray piece of the waypoint
+layer near the robot does not leave it without a path.  networkx's ``astar_path`` takes the callable weight and heuristic
 as they are.
 """
 from __future__ import annotations
@@ -47,16 +50,22 @@ class WeightedGraphPlanner:
     def _w(self, node) -> float:
         return self.floorplan_weight if self.graph.nodes[node]["layer"] == FLOORPLAN else 1.0
 
-    def nearest(self, xy: np.ndarray):
-        return self._nodes[int(self._tree.query(np.asarray(xy, float))[1])]
+    def nearest(self, xy: np.ndarray, within: set | None = None):
+        """The node nearest ``xy`` (px); with ``within``, the nearest of those nodes."""
+        if within is None or len(within) == len(self._nodes):
+            return self._nodes[int(self._tree.query(np.asarray(xy, float))[1])]
+        idx = [i for i, n in enumerate(self._nodes) if n in within]
+        return self._nodes[idx[int(np.argmin(np.hypot(*(self._xy[idx] - np.asarray(xy, float)).T)))]]
 
     def node_path(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> list | None:
         """The A* node sequence between the nodes nearest ``start_xy`` and ``goal_xy`` (None: unreachable)."""
-        g, s, t = self.graph, self.nearest(start_xy), self.nearest(goal_xy)
+        g, t = self.graph, self.nearest(goal_xy)
+        s = self.nearest(start_xy, within=nx.node_connected_component(g, t))
         goal = np.array([g.nodes[t]["x"], g.nodes[t]["y"]])
 
-        def cost(u, v, _):
-            return float(np.hypot(g.nodes[u]["x"] - g.nodes[v]["x"], g.nodes[u]["y"] - g.nodes[v]["y"])) * self._w(v)
+        def cost(u, v, d):
+            blocked = self.floorplan_weight if d.get("blocked") else 1.0
+            return float(np.hypot(g.nodes[u]["x"] - g.nodes[v]["x"], g.nodes[u]["y"] - g.nodes[v]["y"])) * self._w(v) * blocked
 
         def heuristic(n, _):
             return float(np.hypot(g.nodes[n]["x"] - goal[0], g.nodes[n]["y"] - goal[1])) * self._w(n)

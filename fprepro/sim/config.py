@@ -21,6 +21,7 @@ from fprepro.floorplan.io import Floorplan
 from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, check_scale
 from fprepro.paths import ENVIRONMENT, REPO
+from fprepro.navigation.mppi import MppiConfig
 from fprepro.sensors import LidarSpec, NavigationSpec, PerceptionSpec, RobotSpec
 
 
@@ -88,6 +89,7 @@ class Environment:
     scenes: dict[str, SceneSpec]
     default_clutter: ClutterSpec
     navigation: NavigationSpec = NavigationSpec()
+    mppi: MppiConfig = MppiConfig()       # robot.toml [mppi]; robot_radius is the robot's
 
     def scene(self, name: str) -> SceneSpec:
         if name not in self.scenes:
@@ -174,6 +176,14 @@ def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpe
                      _odometry_scale(t.get("odometry_scale", 1.0), where), nav)
 
 
+def _mppi(r: dict, radius: float) -> MppiConfig:
+    """robot.toml [mppi]; the robot radius comes from [robot], not from a second copy."""
+    table = dict(r.get("mppi", {}))
+    if "robot_radius" in table:
+        raise FpreproError("robot.toml [mppi]: robot_radius is [robot] radius; remove it from [mppi]")
+    return _typed(MppiConfig, {**table, "robot_radius": radius}, "robot.toml [mppi]")
+
+
 def load_environment(root: Path | str = ENVIRONMENT) -> Environment:
     """Read ``robot.toml`` and ``scenes.toml`` from ``root``."""
     root = Path(root)
@@ -190,7 +200,8 @@ def load_environment(root: Path | str = ENVIRONMENT) -> Environment:
                       _typed(LidarSpec, r.get("lidar", {}), "robot.toml [lidar]"),
                       _typed(OdometryNoise, r.get("odometry", {}), "robot.toml [odometry]"),
                       _typed(PerceptionSpec, r.get("perception", {}), "robot.toml [perception]"),
-                      scenes, clutter, _typed(NavigationSpec, r.get("navigation", {}), "robot.toml [navigation]"))
+                      scenes, clutter, _typed(NavigationSpec, r.get("navigation", {}), "robot.toml [navigation]"),
+                      _mppi(r, float(r.get("robot", {}).get("radius", RobotSpec().radius))))
     check_environment(env)
     return env
 

@@ -5,8 +5,11 @@ exactly along its arc and cut into sub-steps of at most ``max_step`` metres
 (less than the body radius, so a thin wall cannot be jumped).  Each sub-step's
 pose is checked against the walls and the clutter with pybullet's
 ``getClosestPoints`` for the body cylinder (from ``floor_clearance`` to
-``height``); the first colliding sub-step is refused and the robot stays at the
-last free pose.
+``height``).  A colliding sub-step slides along the obstacle when a projection
+of it 30 or 60 degrees to either side is free (Habitat's agents slide along
+the navmesh the same way; the paper's navigation runs in Habitat); otherwise
+the translation stops at the last free pose and the rest of the turn is made
+on the spot.
 
 Odometry: Probabilistic Robotics' ``sample_motion_model_odometry`` (Table 5.6)
 applied to the true motion of each command::
@@ -34,6 +37,7 @@ from fprepro.sim.world import World
 
 CONTACT_MARGIN = 0.0
 MIN_TRANS_FOR_HEADING = 1e-3
+SLIDE_ANGLES = tuple(np.deg2rad([30.0, -30.0, 60.0, -60.0]))   # sliding along an obstacle (Robot._slide)
 
 
 def arc(pose: Pose2D, v: float, omega: float, t: float) -> Pose2D:
@@ -104,18 +108,36 @@ class Robot:
         return False
 
     def move(self, v: float, omega: float, dt: float) -> MoveResult:
-        """Drive ``(v, omega)`` for ``dt`` seconds; a sub-step into an obstacle is refused."""
+        """Drive ``(v, omega)`` for ``dt`` seconds in sub-steps.  A sub-step into an obstacle slides along it
+        (:meth:`_slide`) when it can, as Habitat's agents do; otherwise the translation is refused and only
+        the turn is made, on the spot (a cylinder's footprint does not change when it turns)."""
         steps = max(1, int(np.ceil(abs(v) * dt / self.spec.max_step)), int(np.ceil(abs(omega) * dt / 0.2)))
-        start, pose = self.pose, self.pose
-        done = 0
-        for k in range(1, steps + 1):
-            nxt = arc(start, v, omega, dt * k / steps)
+        pose, done, hit = self.pose, 0, False
+        for _ in range(steps):
+            nxt = arc(pose, v, omega, dt / steps)
             if self.collides(nxt):
-                break
-            pose, done = nxt, k
+                hit = True
+                nxt = self._slide(pose, nxt)
+                if nxt is None:
+                    pose = Pose2D(pose.x, pose.y, wrap_angle(pose.theta + omega * dt * (steps - done) / steps))
+                    break
+            pose, done = nxt, done + 1
         self._pending = compose_pose(self._pending, relative_pose(pose, self.pose))
         self.pose = pose
-        return MoveResult(done / steps, done < steps)
+        return MoveResult(done / steps, hit)
+
+    def _slide(self, pose: Pose2D, blocked: Pose2D) -> Pose2D | None:
+        """The blocked sub-step's displacement projected on directions 30 and 60 degrees either side of it
+        (lengths cos 30 and cos 60 of it): the first that is free, or None.  Head-on into a wall every
+        projection still points into it, so the robot stops; at a glancing contact it slides along."""
+        d = np.array([blocked.x - pose.x, blocked.y - pose.y])
+        for a in SLIDE_ANGLES:
+            c, s_ = np.cos(a), np.sin(a)
+            u = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]]) * c     # rotated by a, scaled by cos a
+            cand = Pose2D(float(pose.x + u[0]), float(pose.y + u[1]), blocked.theta)
+            if not self.collides(cand):
+                return cand
+        return None
 
     def take_odometry(self) -> OdometryIncrement:
         """The noisy odometry increment of the motion since the last call (and reset it)."""
