@@ -28,6 +28,7 @@ BENCH_MODULES = {
     "perception": "fprepro.perception.bench",
     "retrieval": "fprepro.localization.bench",
     "localization": "fprepro.eval.bench",
+    "navigation": "fprepro.eval.navigation_bench",
 }
 
 

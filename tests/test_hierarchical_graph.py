@@ -106,3 +106,37 @@ def test_planner_reports_unreachable_and_bad_weights():
         WeightedGraphPlanner(g, floorplan_weight=0.5)
     with pytest.raises(FpreproError):
         HierarchicalGraph.from_ftg(nx.Graph())
+
+
+def test_edges_the_egocentric_map_shows_blocked_are_removed_or_marked():
+    # floorplan a (0, 0) - b (100, 0) px runs along y = 0 m; waypoints (1, 1) - (3, 1) m run along y = 1 m
+    h = HierarchicalGraph.from_ftg(ftg())
+    r = h.augment(subgraph([(1.0, 1.0), (3.0, 1.0)], [(0, 1)]), IDENTITY, d_min_m=0.5)
+    w0, w1 = r.added
+    state = np.full((40, 80), UNKNOWN, np.uint8)
+    flat = FlatMap(state, (-0.5, -1.0), 0.1)                # odometry metres [-0.5, 7.5) x [-1, 3)
+    state[21, 25] = OCCUPIED                                # (2.05, 1.15) m: 0.15 m from the waypoint edge
+    # the paper's rule (clearance 0): no node on that cell, nothing removed
+    assert h.augment(subgraph([], []), IDENTITY, 0.5, flat).edges_removed == 0 and h.graph.has_edge(w0, w1)
+    # the kit's rule with the robot radius 0.2 m: the waypoint edge passes too close and goes
+    out = h.augment(subgraph([], []), IDENTITY, 0.5, flat, clearance_m=0.2)
+    assert out.edges_removed == 1 and not h.graph.has_edge(w0, w1) and w0 in h.graph and w1 in h.graph
+    # a floorplan edge is only marked, and only when it runs through an occupied cell
+    state[10, 45] = OCCUPIED                                # (4.05, 0.05) m: the cell the edge a-b (y = 0) runs through
+    h.augment(subgraph([], []), IDENTITY, 0.5, flat, clearance_m=0.2)
+    assert h.graph.edges[("f", "a"), ("f", "b")].get("blocked") is True
+    assert not h.graph.edges[("f", "b"), ("f", "c")].get("blocked")
+
+
+def test_a_blocked_edge_costs_w_f_times_more():
+    g = nx.Graph()
+    for n, x, y in (("s", 0, 0), ("t", 100, 0), ("w", 50, 30)):
+        g.add_node(n, x=float(x), y=float(y), layer=WAYPOINT)
+    g.add_edges_from([("s", "t"), ("s", "w"), ("w", "t")])
+    planner = WeightedGraphPlanner(g, 10.0)
+    assert planner.node_path((0, 0), (100, 0)) == ["s", "t"]
+    assert planner.path_cost(np.zeros(2), ["s", "t"]) == pytest.approx(100.0)
+    g.edges["s", "t"]["blocked"] = True                      # 1000 now; the detour costs 2 * hypot(50, 30) = 116.6
+    assert planner.path_cost(np.zeros(2), ["s", "t"]) == pytest.approx(1000.0)
+    assert planner.node_path((0, 0), (100, 0)) == ["s", "w", "t"]
+    assert planner.path_cost(np.zeros(2), ["s", "x"]) == np.inf

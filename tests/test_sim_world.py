@@ -101,6 +101,27 @@ def test_robot_stops_at_clutter():
         assert 4.0 - env.robot.radius - env.robot.max_step <= robot.pose.x <= 4.0 - env.robot.radius + 1e-9  # touching at most
 
 
+def test_robot_slides_along_a_wall_at_a_glancing_contact_and_stops_head_on():
+    env = load_environment()
+    r = env.robot.radius
+    table = ClutterPiece("table", False, 4.0, 0.5, 5.0, 3.5, 0.75)     # its face at x = 4.0 m
+    with box_room([table]) as world:
+        robot = Robot(world, env.robot, Pose2D(3.0, 2.0, np.deg2rad(30.0)), OdometryNoise(0, 0, 0, 0))
+        while not robot.move(0.5, 0.0, 0.1).collided:      # 30 degrees off the face's normal
+            pass
+        y_contact = robot.pose.y
+        for _ in range(20):                                # 1 m asked for: it slides along the face
+            robot.move(0.5, 0.0, 0.1)
+        assert 4.0 - r - env.robot.max_step <= robot.pose.x <= 4.0 - r + 1e-9
+        assert robot.pose.y > y_contact + 0.2, (y_contact, robot.pose)
+        robot.pose = Pose2D(3.0, 2.0, 0.0)
+        for _ in range(40):                                # head on: every projection still points into it
+            robot.move(0.5, 0.0, 0.1)
+        assert abs(robot.pose.y - 2.0) < 0.05, robot.pose
+        robot.move(0.5, 1.0, 1.0)                          # blocked, but the turn is still made on the spot
+        assert robot.pose.theta == pytest.approx(1.0, abs=1e-6)
+
+
 def test_odometry_without_noise_is_exact_and_with_noise_is_seeded():
     env = load_environment()
     with box_room() as world:

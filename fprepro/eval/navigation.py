@@ -7,7 +7,9 @@ perception steps, the agent (:class:`fprepro.navigation.agent.NavigationAgent`) 
 
 Pose source ``truth`` -- the paper's setting, ground-truth odometry: the evaluator hands the robot the
 true odometry increments, its true pose in the floorplan frame and the true scale (a privilege, labelled
-as such in Table III).
+as such in Table III).  Pose source ``estimated`` -- beyond the paper, the whole scaleless system: noisy
+odometry, and the pose and scale of the robot's own localizer (III-C, :class:`ScalelessLocalizer`); the
+evaluator gives it only each route's start pose in floorplan pixels (the task's), never the scale.
 
 Success: the robot stops within ``goal_tolerance`` (two robot radii) of the goal within a time budget of
 ``3 x`` the shortest path at ``v_max`` plus ``BUDGET_MARGIN_S``; a robot stuck against clutter fails by
@@ -18,7 +20,7 @@ driven path; ``SPL_first`` is the first route's.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from skimage.graph import MCP_Geometric
@@ -26,7 +28,9 @@ from skimage.graph import MCP_Geometric
 from fprepro.errors import FpreproError
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.sources import open_floorplan
-from fprepro.geometry import Pose2D, relative_pose
+from fprepro.geometry import Pose2D, odometry_to_floorplan, relative_pose
+from fprepro.localization.encoder import load_encoder
+from fprepro.localization.localizer import PreparedFloorplan, ScalelessLocalizer
 from fprepro.navigation.agent import NavigationAgent
 from fprepro.paths import DATA, REPO, write_table
 from fprepro.perception.pipeline import Perception
@@ -48,6 +52,7 @@ class RouteResult:
     time_s: float
     spl: float
     trajectory_px: np.ndarray
+    replans: list = field(default_factory=list)     # (t, global path in true floorplan px) whenever a plan was made
 
     def summary(self) -> dict:
         return {"success": self.success, "path_m": round(self.path_m, 3), "shortest_m": round(self.shortest_m, 3),
@@ -98,8 +103,16 @@ def string_pulled(path: np.ndarray, free: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, seed: int = 0) -> RouteResult:
-    """One point-goal route with the truth pose source (see the module docstring)."""
+POSE_SOURCES = ("truth", "estimated")
+
+
+def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, seed: int = 0,
+              localizer: ScalelessLocalizer | None = None) -> RouteResult:
+    """One point-goal route (see the module docstring).  Without ``localizer`` the pose source is the
+    truth; with it, the robot's own localization: noisy odometry, and the pose and scale the localizer
+    estimates from the outer boundary (it is told the route's start pose in floorplan pixels, as the task
+    gives it, never the scale).  Success: the robot stopped and its *true* position is within the goal
+    tolerance."""
     mpp = sim.world.meters_per_pixel
     start_px, goal_px = np.asarray(start_px, float), np.asarray(goal_px, float)
     shortest = geodesic_m(robot_cspace(sim, env.robot.radius), start_px, goal_px, mpp)
@@ -107,56 +120,88 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
     sim.teleport(Pose2D(start_px[0] * mpp, start_px[1] * mpp, heading))
     sim.observe()                                             # drop the odometry of the teleport
     perception = Perception.from_environment(env)
-    perception.odom = sim.robot.pose                         # truth: odometry frame = world frame
+    if localizer is None:
+        perception.odom = sim.robot.pose                     # truth: odometry frame = world frame
+    else:
+        localizer.start_tracking(Pose2D(start_px[0], start_px[1], heading))
     agent.reset_route()
     budget = BUDGET_FACTOR * shortest / agent.mppi.config.v_max + BUDGET_MARGIN_S
-    prev, t, driven, success, traj = sim.robot.pose, 0.0, 0.0, False, []
+    prev, t, driven, success, traj, replans = sim.robot.pose, 0.0, 0.0, False, [], []
     for k in range(int(np.ceil(budget / sim.period))):
         obs = sim.observe()
         true = sim.robot.pose
-        obs = Observation(obs.cloud, OdometryIncrement(relative_pose(true, prev)), obs.stamp)
+        if localizer is None:
+            obs = Observation(obs.cloud, OdometryIncrement(relative_pose(true, prev)), obs.stamp)
         result = perception.step(obs, waypoints=agent.method == "ours" and k % WAYPOINT_EVERY == 0)
-        v, w, arrived = agent.step(t, result, obs.cloud, Pose2D(true.x / mpp, true.y / mpp, true.theta), 1.0 / mpp,
-                                   goal_px)
+        if localizer is None:
+            pose_px, ppm = Pose2D(true.x / mpp, true.y / mpp, true.theta), 1.0 / mpp
+        else:
+            est = localizer.step(result.outer_boundary, obs.odometry)
+            pose_px, ppm = est.pose, est.pixels_per_meter
+        plans = agent.plans
+        v, w, arrived = agent.step(t, result, obs.cloud, pose_px, ppm, goal_px)
         traj.append((true.x / mpp, true.y / mpp))
+        if agent.plans != plans and agent.path_odom is not None:      # for figures: the plan in the true frame
+            to_true = odometry_to_floorplan(result.odom, Pose2D(true.x / mpp, true.y / mpp, true.theta), 1.0 / mpp)
+            replans.append((t, to_true.apply(agent.path_odom)))
         if arrived:
-            success = True
+            success = bool(np.hypot(true.x / mpp - goal_px[0], true.y / mpp - goal_px[1]) * mpp
+                           <= agent.nav.goal_tolerance)
             break
         sim.command(v, w)
         nxt = sim.robot.pose
         driven += float(np.hypot(nxt.x - true.x, nxt.y - true.y))
         prev, t = true, t + sim.period
     score = success * shortest / max(driven, shortest)
-    return RouteResult(success, driven, shortest, t, score, np.array(traj))
+    return RouteResult(success, driven, shortest, t, score, np.array(traj), replans)
 
 
 def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Environment | None = None,
-                 progress=None) -> list[RouteResult]:
-    """``routes`` (``[(start_px, goal_px), ...]``) in sequence in ``scene``'s cluttered world."""
+                 progress=None, pose: str = "truth") -> list[RouteResult]:
+    """``routes`` (``[(start_px, goal_px), ...]``) in sequence in ``scene``'s cluttered world, with the pose
+    source ``pose`` (``truth`` or ``estimated``: the localization of III-C, one localizer for the whole
+    sequence, so its scale estimate carries over from route to route)."""
+    if pose not in POSE_SOURCES:
+        raise FpreproError(f"unknown pose source {pose!r}; use {' or '.join(POSE_SOURCES)}")
     env = env or load_environment()
     sc = env.scene(scene)
     plan = open_floorplan(sc.source, base=REPO)
-    agent = NavigationAgent.for_environment(method, interpret(plan).graph, plan.free, env, seed)
+    it = interpret(plan)
+    agent = NavigationAgent.for_environment(method, it.graph, plan.free, env, seed)
+    localizer = None
+    if pose == "estimated":
+        encoder = load_encoder()
+        prepared = PreparedFloorplan.build(plan, encoder, interpretation=it)   # after H copied the FTG
+        localizer = ScalelessLocalizer(prepared, encoder, np.random.default_rng([seed, 31]))
     out = []
     with make_simulation(plan, sc.true_meters_per_pixel, None, sc.clutter, seed, env, sc.wall_height) as sim:
         for i, (start, goal) in enumerate(routes):
-            out.append(run_route(sim, agent, env, start, goal, seed))
+            out.append(run_route(sim, agent, env, start, goal, seed, localizer))
             if progress:
-                progress(f"{scene} {method} route {i + 1}/{len(routes)}: {out[-1].summary()}")
+                progress(f"{scene} {method} ({pose} pose) route {i + 1}/{len(routes)}: {out[-1].summary()}")
     return out
+
+
+PASSAGE_MARGIN_M = 0.15      # a route's short way must stay drivable with this much room to spare each side
+DETOUR_LIMIT = 1.15          # ... and be at most this much longer than the geodesic the SPL is measured against
 
 
 def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_m: float = 12.0,
                      radius_m: float = 0.2) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """``n`` point-goal routes chained through FTG nodes the robot can reach (each route starts where the
-    last ended), every one with a geodesic length in ``[min_m, max_m]`` (pixels out; seeded)."""
+    last ended), every one with a geodesic length in ``[min_m, max_m]`` (pixels out; seeded).
+
+    A route is kept only if it can be driven with ``PASSAGE_MARGIN_M`` to spare on each side of the robot
+    at most ``DETOUR_LIMIT`` times longer than its geodesic: a shortest way through a gap the robot fits by
+    a few centimetres (two pieces of furniture 0.45 m apart) is a test of the simulator's contact model,
+    not of the planner."""
     mpp = sim.world.meters_per_pixel
     reach = configuration_space(sim.world.free_with_clutter(), (radius_m + 0.1) / mpp)
     nodes = [n_ for n_ in graph.nodes if reach[int(graph.nodes[n_]["y"]), int(graph.nodes[n_]["x"])]]
     if len(nodes) < 2:
         raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive")
     xy = np.array([[graph.nodes[k]["x"], graph.nodes[k]["y"]] for k in nodes], float) + 0.5
-    cs = robot_cspace(sim, radius_m)
+    cs, wide = robot_cspace(sim, radius_m), robot_cspace(sim, radius_m + PASSAGE_MARGIN_M)
     rng = np.random.default_rng(seed)
     here = xy[rng.integers(len(xy))]
     routes = []
@@ -169,9 +214,10 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
             continue
         try:
             g = geodesic_m(cs, here, cand, mpp)
+            ok = min_m <= g <= max_m and geodesic_m(wide, here, cand, mpp) <= DETOUR_LIMIT * g
         except FpreproError:
             continue
-        if min_m <= g <= max_m:
+        if ok:
             routes.append((tuple(map(float, here)), tuple(map(float, cand))))
             here = cand
     if len(routes) < n:
@@ -181,7 +227,8 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
 
 # ---------------------------------------------------------------------------- Table III
 
-TABLE3_ROWS = (("SLAM", "slam"), ("Floorplan Grid", "fp-grid"), ("F Node Only", "fp-nodes"), ("Ours (F + W Node)", "ours"))
+TABLE3_ROWS = (("SLAM", "slam", "truth"), ("Floorplan Grid", "fp-grid", "truth"), ("F Node Only", "fp-nodes", "truth"),
+               ("Ours (F + W Node)", "ours", "truth"), ("Ours, estimated pose", "ours", "estimated"))
 PROFILE_ROUTES = {"quick": 2, "full": 8}
 PROFILE_SCENES = {"quick": ("hm3d_1",), "full": None}      # None: every evaluation scene
 
@@ -206,19 +253,22 @@ def table3(profile: str = "quick", seeds: int = 1, progress=print, episodes: dic
     ``(row, scene, seed)``, trajectories included, for figures."""
     env = load_environment()
     scenes = PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
-    cells = {row: {sc: [] for sc in scenes} for row, _ in TABLE3_ROWS}
+    cells = {row: {sc: [] for sc in scenes} for row, *_ in TABLE3_ROWS}
     for seed in range(seeds):
         for sc in scenes:
-            for row, method in TABLE3_ROWS:
-                results = run_episodes(sc, method, scene_routes(sc, profile, env), seed, env)
+            for row, method, pose in TABLE3_ROWS:
+                results = run_episodes(sc, method, scene_routes(sc, profile, env), seed, env, pose=pose)
                 if episodes is not None:
                     episodes[row, sc, seed] = results
                 cells[row][sc].append(metrics(results))
                 m = cells[row][sc][-1]
                 progress(f"seed {seed} {sc} {row}: SR {m['sr']:.2f} SPL {m['spl']:.2f} SPL_first {m['spl_first']:.2f}")
-    table = {"profile": profile, "seeds": seeds, "scenes": list(scenes), "pose": "truth", "rows": {},
-             "note": "pose source: ground-truth odometry, as in the paper (the robot is handed its true pose and scale)"}
-    for row, _ in TABLE3_ROWS:
+    table = {"profile": profile, "seeds": seeds, "scenes": list(scenes),
+             "pose": {row: pose for row, _, pose in TABLE3_ROWS}, "rows": {},
+             "note": "pose source: ground-truth odometry, as in the paper (the robot is handed its true pose and "
+                     "scale), except 'Ours, estimated pose': noisy odometry and the robot's own localization and "
+                     "scale estimate (beyond the paper)"}
+    for row, *_ in TABLE3_ROWS:
         r = {}
         for sc in scenes:
             r[sc] = {k: float(np.mean([c[k] for c in cells[row][sc]])) for k in ("sr", "spl", "spl_first")}

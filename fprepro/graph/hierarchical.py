@@ -11,7 +11,7 @@
   ``E^l(v^w) = (v^w, argmin_{v^f} dist(v^w, v^f))``.
 
 Every node has ``x``, ``y`` in **floorplan pixels**; every edge ``layer`` (floorplan, waypoint or
-interlayer) and ``length`` (pixels).
+interlayer) and ``length`` (pixels); floorplan edges keep the FTG's GVD ``polyline`` (pixels).
 
 Augmentation, per step (III-D.2, Fig. 9): the waypoint subgraph (odometry metres) is moved into the
 floorplan frame with the similarity :func:`fprepro.geometry.odometry_to_floorplan` (the robot's pose and
@@ -78,7 +78,8 @@ class HierarchicalGraph:
             g.add_node(("f", n), **{**d, "layer": FLOORPLAN, "x": float(d["x"]), "y": float(d["y"])})
         for a, b, d in ftg.edges(data=True):
             length = float(np.hypot(ftg.nodes[a]["x"] - ftg.nodes[b]["x"], ftg.nodes[a]["y"] - ftg.nodes[b]["y"]))
-            g.add_edge(("f", a), ("f", b), layer=FLOORPLAN, length=float(d.get("length", length)))
+            extra = {"polyline": np.asarray(d["polyline"], float)} if d.get("polyline") is not None else {}
+            g.add_edge(("f", a), ("f", b), layer=FLOORPLAN, length=float(d.get("length", length)), **extra)
         return cls(g)
 
     # -- layers

@@ -38,6 +38,8 @@ from fprepro.sensors import NavigationSpec, PointCloud
 METHODS = ("ours", "fp-nodes", "fp-grid", "slam")
 SLAM_CELL_M = 0.1            # the SLAM baseline's grid cell (m), the egocentric map's
 SLAM_EXTENT_M = 80.0         # its side (m), centred on the first pose: any of the kit's buildings fits
+SWITCH_GAIN = 0.2             # a new graph path replaces the current one only if it is 20 % cheaper
+NO_PATH_TURN = 0.3            # rad/s: turning on the spot while there is no path (or no scale estimate yet)
 STALL_S, STALL_M = 4.0, 0.15  # stalled: less than STALL_M metres driven in the last STALL_S seconds
 RECOVERY_V, RECOVERY_S = -0.15, 1.5   # the recovery every method shares: back up this fast (m/s) this long (s), replan
 
@@ -46,6 +48,29 @@ def _clear(a: np.ndarray, b: np.ndarray, field: ObstacleField, radius: float, st
     """Whether the segment ``a -> b`` (metres) keeps ``radius`` clearance in ``field``."""
     n = int(np.ceil(np.hypot(*(b - a)) / step)) + 1
     return bool(field.distance(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)).min() >= radius)
+
+
+def _along_edges(g: nx.Graph, nodes: list) -> tuple[np.ndarray, list]:
+    """The points (px) of a node path, following each floorplan edge's GVD polyline (the FTG's edges are
+    GVD curves, the line of greatest clearance; their chords cut corners), with the layer of each point
+    (None for the points inside a polyline: they are not nodes)."""
+    pts, layers = [_node_xy(g, nodes[0])], [g.nodes[nodes[0]]["layer"]]
+    for u, v in zip(nodes[:-1], nodes[1:]):
+        line = g.edges[u, v].get("polyline")
+        if line is not None and len(line) > 2:
+            line = np.asarray(line, float)
+            if np.hypot(*(line[0] - _node_xy(g, u))) > np.hypot(*(line[-1] - _node_xy(g, u))):
+                line = line[::-1]
+            inner = line[1:-1][::max(1, len(line) // 20)]      # at most ~20 points per edge
+            pts += list(inner)
+            layers += [None] * len(inner)
+        pts.append(_node_xy(g, v))
+        layers.append(g.nodes[v]["layer"])
+    return np.array(pts, float), layers
+
+
+def _node_xy(g: nx.Graph, n) -> np.ndarray:
+    return np.array([g.nodes[n]["x"], g.nodes[n]["y"]], float)
 
 
 @dataclass
@@ -70,6 +95,7 @@ class NavigationAgent:
     _track: list = field(init=False, default_factory=list, repr=False)    # (t, x, y) odometry, the stall window
     _recover_until: float = field(init=False, default=-np.inf, repr=False)
     _next_floorplan: object = field(init=False, default=None, repr=False)  # the floorplan node that last triggered a replan
+    _node_ids: list = field(init=False, default_factory=list, repr=False)  # the current graph path's node ids
     _fixed: WeightedGraphPlanner | GridPlanner | None = field(init=False, default=None, repr=False)
     _fixed_ppm: float | None = field(init=False, default=None, repr=False)    # the scale _fixed was made at
 
@@ -97,13 +123,40 @@ class NavigationAgent:
         return self._fixed
 
     def _graph_plan(self, pose_px: Pose2D, goal_px: np.ndarray) -> tuple[np.ndarray | None, list]:
+        """A* on the method's graph; the current path is kept unless the new one is clearly cheaper
+        (``SWITCH_GAIN``) or the current one lost an edge or had one marked blocked (hysteresis: two
+        near-equal routes round an obstacle otherwise alternate at every replan and the robot dithers)."""
         planner = self._graph_planner()
         g = planner.graph
-        nodes = planner.node_path(np.array([pose_px.x, pose_px.y]), goal_px)
+        here = np.array([pose_px.x, pose_px.y])
+        nodes = planner.node_path(here, goal_px) or planner.node_path(here, goal_px, within_goal_component=True)
         if nodes is None:
             return None, []
-        xy = np.array([[g.nodes[n]["x"], g.nodes[n]["y"]] for n in nodes], float)
-        return np.vstack([xy, goal_px[None]]), [g.nodes[n]["layer"] for n in nodes]
+        if self._node_ids:
+            rest = self._node_ids[self._node_index(here, g):]
+            if planner.path_cost(here, rest) <= planner.path_cost(here, nodes) / (1.0 - SWITCH_GAIN):
+                nodes = rest
+        self._node_ids = list(nodes)
+        xy, layers = _along_edges(g, nodes)
+        return np.vstack([xy, goal_px[None]]), layers
+
+    def _block_current_edge(self, here: np.ndarray) -> None:
+        """After a stall, mark the graph edge the robot was driving along ``blocked`` (graph methods)."""
+        if self.method not in ("ours", "fp-nodes") or len(self._node_ids) < 2:
+            self._node_ids = []
+            return
+        g = self._graph_planner().graph
+        i = min(self._node_index(here, g), len(self._node_ids) - 2)
+        u, v = self._node_ids[i], self._node_ids[i + 1]
+        if g.has_edge(u, v):
+            g.edges[u, v]["blocked"] = True
+        self._node_ids = []
+
+    def _node_index(self, here: np.ndarray, g: nx.Graph) -> int:
+        """The index in the current node path of the node nearest ``here`` (px) among those still in ``g``."""
+        d = [np.hypot(g.nodes[n]["x"] - here[0], g.nodes[n]["y"] - here[1]) if n in g else np.inf
+             for n in self._node_ids]
+        return int(np.argmin(d))
 
     def _grid_plan(self, pose_px: Pose2D, goal_px: np.ndarray, ppm: float) -> np.ndarray | None:
         """Floorplan Grid: A* on the plan inflated by the robot radius at scale ``ppm`` (inflated again only
@@ -182,7 +235,7 @@ class NavigationAgent:
     def reset_route(self) -> None:
         """Forget the path, the stall window and MPPI's nominal sequence (the maps persist)."""
         self.path_odom, self.path_nodes, self.last_plan_t = None, [], -np.inf
-        self._track, self._recover_until, self._next_floorplan = [], -np.inf, None
+        self._track, self._recover_until, self._next_floorplan, self._node_ids = [], -np.inf, None, []
         self.mppi.reset()
 
     # -- one frame
@@ -201,11 +254,13 @@ class NavigationAgent:
             band = (p[:, 2] >= self.band[0]) & (p[:, 2] <= self.band[1])
             self.slam.update(np.array([odom.x, odom.y]), p[band, :2])
 
-    def step(self, t: float, result: PerceptionResult, cloud: PointCloud, pose_px: Pose2D, pixels_per_meter: float,
-             goal_px: np.ndarray) -> tuple[float, float, bool]:
+    def step(self, t: float, result: PerceptionResult, cloud: PointCloud, pose_px: Pose2D,
+             pixels_per_meter: float | None, goal_px: np.ndarray) -> tuple[float, float, bool]:
         """``(v, omega, arrived)`` for time ``t`` (s), this frame's perception and the pose source's pose
-        (floorplan pixels) and scale (pixels per metre)."""
+        (floorplan pixels) and scale (pixels per metre; None while a localizer has no estimate yet)."""
         odom = result.odom
+        if pixels_per_meter is None:                   # the localizer has no scale yet: look round on the spot
+            return 0.0, NO_PATH_TURN, False
         to_fp = odometry_to_floorplan(odom, pose_px, pixels_per_meter)
         goal_odom = to_fp.inverse().apply(np.asarray(goal_px, float)[None])[0]
         if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < self.nav.goal_tolerance:
@@ -215,13 +270,14 @@ class NavigationAgent:
             return RECOVERY_V, 0.0, False
         if self._stalled(t, odom):                     # pressed against something MPPI does not see a way past
             self.recoveries += 1
+            self._block_current_edge(np.array([pose_px.x, pose_px.y]))
             self._recover_until, self._track, self.path_odom = t + RECOVERY_S, [], None
             self.mppi.reset()
             return RECOVERY_V, 0.0, False
         if self._should_replan(t, odom):
             self.replan(t, odom, to_fp, np.asarray(goal_px, float))
         if self.path_odom is None:
-            return 0.0, 0.3, False                     # no path: turn on the spot, look around, replan
+            return 0.0, NO_PATH_TURN, False            # no path: turn on the spot, look around, replan
         f = result.flat
         field = ObstacleField(f.occupied, f.origin, f.cell)
         v, w = self.mppi.command(odom.as_array(), self.path_ahead(np.array([odom.x, odom.y]), field), field)

@@ -17,7 +17,8 @@ def add_commands(sub) -> None:
     add_world_arguments(p, "catalogue scene with declared nav_routes (hm3d_1, hm3d_5, hm3d_9)", "seeded routes are generated")
     p.add_argument("--method", choices=METHOD_NAMES, default="ours")
     p.add_argument("--pose", choices=("truth", "estimated"), default="truth",
-                   help="truth: ground-truth odometry handed to the robot, as in the paper (default)")
+                   help="truth: ground-truth odometry handed to the robot, as in the paper (default); "
+                        "estimated: the robot's own localization and scale estimate (III-C)")
     p.add_argument("--routes", type=int, default=None, metavar="N", help="routes to run (default: the profile's)")
     p.add_argument("--seed", type=int, default=0, metavar="K")
     p.add_argument("--profile", choices=("quick", "full"), default="quick")
@@ -31,8 +32,6 @@ def add_commands(sub) -> None:
 
 
 def run_navigate(args) -> int:
-    if args.pose == "estimated":
-        raise FpreproError("--pose estimated is not built in this version of the kit; use --pose truth")
     if args.routes is not None and args.routes < 1:
         raise FpreproError(f"--routes must be at least 1, got {args.routes}")
     check_world_arguments(args)
@@ -47,7 +46,8 @@ def run_navigate(args) -> int:
         scene = args.scene
     else:
         scene, routes, env = _floorplan_routes(args, env, n)
-    out = {"method": args.method, "pose": args.pose, **metrics(run_episodes(scene, args.method, routes, args.seed, env))}
+    out = {"method": args.method, "pose": args.pose, **metrics(run_episodes(scene, args.method, routes, args.seed, env,
+                                                                         pose=args.pose))}
     if args.json:
         print(json.dumps(out))
     else:

@@ -1,4 +1,5 @@
-"""Figures of paper III-E / IV-C: MPPI rollouts around an obstacle, episode trajectories over the plan."""
+"""Figures of paper III-E / IV-C: MPPI rollouts around an obstacle, episode trajectories over the plan, a
+replanning event."""
 from __future__ import annotations
 
 import numpy as np
@@ -34,4 +35,29 @@ def draw_episodes(ax, free: np.ndarray, trajectories: dict[str, np.ndarray], sta
             ax.plot(*xy.T, "-", lw=1.8, label=label)
     ax.plot(*start_px, "ko", ms=8)
     ax.plot(*goal_px, "k*", ms=14)
+    ax.legend(loc="upper left", fontsize=8)
+
+
+def _path_change(a: np.ndarray, b: np.ndarray) -> float:
+    """How far apart two polylines are (px): the largest distance of ``b``'s points to ``a``'s."""
+    return float(np.max(np.min(np.hypot(*(b[:, None, :] - a[None, :, :]).transpose(2, 0, 1)), axis=1)))
+
+
+def biggest_replan(replans: list) -> int | None:
+    """The index of the replan (``(t, path_px)`` list) whose path differs most from the one before it."""
+    if len(replans) < 2:
+        return None
+    change = [_path_change(replans[i - 1][1], replans[i][1]) for i in range(1, len(replans))]
+    return 1 + int(np.argmax(change))
+
+
+def draw_replanning(ax, free: np.ndarray, trajectory_px: np.ndarray, replans: list, i: int,
+                    margin: float = 60.0) -> None:
+    """Replan ``i``: the path before (dashed) and after (solid), and where the robot was (floorplan px)."""
+    (t0, before), (t1, after) = replans[i - 1], replans[i]
+    plan_view(ax, free, np.vstack([before, after, trajectory_px]), margin)
+    ax.plot(*trajectory_px.T, "-", color="0.4", lw=1.2, label="driven")
+    ax.plot(*before.T, "--", color="tab:orange", lw=2, label=f"plan at t = {t0:.1f} s")
+    ax.plot(*after.T, "-", color="tab:blue", lw=2, label=f"replanned at t = {t1:.1f} s")
+    ax.plot(*after[0], "ko", ms=7)
     ax.legend(loc="upper left", fontsize=8)

@@ -76,7 +76,7 @@ class MppiConfig:
     path_weight: float = 5.0        # per metre of mean distance to the global path
     progress_weight: float = 10.0   # per metre from the terminal state to the lookahead point
     heading_weight: float = 2.0     # per radian of mean heading error towards the lookahead point
-    obstacle_weight: float = 20.0   # cost at the inner edge of the inflation band
+    obstacle_weight: float = 5.0    # cost at the inner edge of the inflation band
     collision_cost: float = 1e4     # cost of a state closer than robot_radius to an obstacle
     inflation_m: float = 0.25       # width of the inflation band beyond robot_radius
     robot_radius: float = 0.2       # m

@@ -12,8 +12,9 @@ works this out on a hand-made graph).  The heuristic is then not admissible: thi
 in floorplan pixels).  On the floorplan layer alone (:meth:`HierarchicalGraph.floorplan_layer`) it is the
 *F Node Only* baseline of Table III.  An edge marked ``blocked`` (seen through an obstacle,
 :meth:`HierarchicalGraph.remove_blocked_edges`) costs ``w^f`` times more.  Where ``H`` is not connected (edges the robot saw blocked were
-removed), the start is the nearest node of the goal node's component, so a stray piece of the waypoint
-layer near the robot does not leave it without a path.  networkx's ``astar_path`` takes the callable weight and heuristic
+removed), ``within_goal_component=True`` takes as start the nearest node of the goal node's component, so
+a stray piece of the waypoint layer near the robot does not leave it without a path (the agent asks for
+this when the paper's nearest-node start finds none).  networkx's ``astar_path`` takes the callable weight and heuristic
 as they are.
 """
 from __future__ import annotations
@@ -57,15 +58,15 @@ class WeightedGraphPlanner:
         idx = [i for i, n in enumerate(self._nodes) if n in within]
         return self._nodes[idx[int(np.argmin(np.hypot(*(self._xy[idx] - np.asarray(xy, float)).T)))]]
 
-    def node_path(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> list | None:
-        """The A* node sequence between the nodes nearest ``start_xy`` and ``goal_xy`` (None: unreachable)."""
+    def node_path(self, start_xy: np.ndarray, goal_xy: np.ndarray, within_goal_component: bool = False) -> list | None:
+        """The A* node sequence between the nodes nearest ``start_xy`` and ``goal_xy`` (None: unreachable).
+        With ``within_goal_component`` the start is the nearest node connected to the goal's node."""
         g, t = self.graph, self.nearest(goal_xy)
-        s = self.nearest(start_xy, within=nx.node_connected_component(g, t))
+        s = self.nearest(start_xy, within=nx.node_connected_component(g, t) if within_goal_component else None)
         goal = np.array([g.nodes[t]["x"], g.nodes[t]["y"]])
 
         def cost(u, v, d):
-            blocked = self.floorplan_weight if d.get("blocked") else 1.0
-            return float(np.hypot(g.nodes[u]["x"] - g.nodes[v]["x"], g.nodes[u]["y"] - g.nodes[v]["y"])) * self._w(v) * blocked
+            return self._edge_cost(u, v, d)
 
         def heuristic(n, _):
             return float(np.hypot(g.nodes[n]["x"] - goal[0], g.nodes[n]["y"] - goal[1])) * self._w(n)
@@ -74,6 +75,25 @@ class WeightedGraphPlanner:
             return nx.astar_path(g, s, t, heuristic=heuristic, weight=cost)
         except nx.NetworkXNoPath:
             return None
+
+    def _edge_cost(self, u, v, d: dict) -> float:
+        g = self.graph
+        blocked = self.floorplan_weight if d.get("blocked") else 1.0
+        return float(np.hypot(g.nodes[u]["x"] - g.nodes[v]["x"], g.nodes[u]["y"] - g.nodes[v]["y"])) * self._w(v) * blocked
+
+    def path_cost(self, start_xy: np.ndarray, nodes: list) -> float:
+        """The A* cost of driving from ``start_xy`` (px) to ``nodes[0]`` and along ``nodes`` (inf when a node
+        or an edge is no longer in the graph)."""
+        g = self.graph
+        if not nodes or any(n not in g for n in nodes):
+            return np.inf
+        first = np.hypot(g.nodes[nodes[0]]["x"] - start_xy[0], g.nodes[nodes[0]]["y"] - start_xy[1]) * self._w(nodes[0])
+        total = float(first)
+        for u, v in zip(nodes[:-1], nodes[1:]):
+            if not g.has_edge(u, v):
+                return np.inf
+            total += self._edge_cost(u, v, g.edges[u, v])
+        return total
 
     def plan(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
         """Waypoints ``(n, 2)`` in floorplan pixels: the start, the A* nodes, the goal (None: unreachable)."""

@@ -89,7 +89,7 @@ class Environment:
     scenes: dict[str, SceneSpec]
     default_clutter: ClutterSpec
     navigation: NavigationSpec = NavigationSpec()
-    mppi: MppiConfig = MppiConfig()       # robot.toml [mppi]; robot_radius is the robot's
+    mppi: MppiConfig = MppiConfig()       # robot.toml [mppi]; robot_radius: the robot's + half a map cell
 
     def scene(self, name: str) -> SceneSpec:
         if name not in self.scenes:
@@ -177,7 +177,9 @@ def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpe
 
 
 def _mppi(r: dict, radius: float) -> MppiConfig:
-    """robot.toml [mppi]; the robot radius comes from [robot], not from a second copy."""
+    """robot.toml [mppi]; its collision radius is [robot] radius plus half an egocentric-map cell (the map
+    measures clearance between cell centres, so a true gap can be up to half a cell narrower than it
+    reads), never a second copy of the radius."""
     table = dict(r.get("mppi", {}))
     if "robot_radius" in table:
         raise FpreproError("robot.toml [mppi]: robot_radius is [robot] radius; remove it from [mppi]")
@@ -201,7 +203,8 @@ def load_environment(root: Path | str = ENVIRONMENT) -> Environment:
                       _typed(OdometryNoise, r.get("odometry", {}), "robot.toml [odometry]"),
                       _typed(PerceptionSpec, r.get("perception", {}), "robot.toml [perception]"),
                       scenes, clutter, _typed(NavigationSpec, r.get("navigation", {}), "robot.toml [navigation]"),
-                      _mppi(r, float(r.get("robot", {}).get("radius", RobotSpec().radius))))
+                      _mppi(r, float(r.get("robot", {}).get("radius", RobotSpec().radius))
+                            + 0.5 * float(r.get("perception", {}).get("cell", PerceptionSpec().cell))))
     check_environment(env)
     return env
 

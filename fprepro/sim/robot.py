@@ -6,7 +6,7 @@ exactly along its arc and cut into sub-steps of at most ``max_step`` metres
 pose is checked against the walls and the clutter with pybullet's
 ``getClosestPoints`` for the body cylinder (from ``floor_clearance`` to
 ``height``).  A colliding sub-step slides along the obstacle when a projection
-of it 30 or 60 degrees to either side is free (Habitat's agents slide along
+of it 30, 60 or 75 degrees to either side is free (Habitat's agents slide along
 the navmesh the same way; the paper's navigation runs in Habitat); otherwise
 the translation stops at the last free pose and the rest of the turn is made
 on the spot.
@@ -37,7 +37,7 @@ from fprepro.sim.world import World
 
 CONTACT_MARGIN = 0.0
 MIN_TRANS_FOR_HEADING = 1e-3
-SLIDE_ANGLES = tuple(np.deg2rad([30.0, -30.0, 60.0, -60.0]))   # sliding along an obstacle (Robot._slide)
+SLIDE_ANGLES = tuple(np.deg2rad([30.0, -30.0, 60.0, -60.0, 75.0, -75.0]))   # sliding along an obstacle (Robot._slide)
 
 
 def arc(pose: Pose2D, v: float, omega: float, t: float) -> Pose2D:
@@ -127,8 +127,8 @@ class Robot:
         return MoveResult(done / steps, hit)
 
     def _slide(self, pose: Pose2D, blocked: Pose2D) -> Pose2D | None:
-        """The blocked sub-step's displacement projected on directions 30 and 60 degrees either side of it
-        (lengths cos 30 and cos 60 of it): the first that is free, or None.  Head-on into a wall every
+        """The blocked sub-step's displacement projected on directions 30, 60 and 75 degrees either side of
+        it (lengths cos 30, cos 60, cos 75 of it): the first that is free, or None.  Head-on into a wall every
         projection still points into it, so the robot stops; at a glancing contact it slides along."""
         d = np.array([blocked.x - pose.x, blocked.y - pose.y])
         for a in SLIDE_ANGLES:
