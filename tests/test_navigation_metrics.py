@@ -45,7 +45,36 @@ def test_agent_refuses_an_unknown_method():
 
 
 def test_navigate_cli_refuses_bad_input_with_one_line():
-    for bad in (["--scene", "nope"], ["--scene", "hm3d_1", "--pose", "estimated"], ["--scene", "hm3d_1", "--routes", "0"],
+    for bad in (["--scene", "nope"], ["--scene", "hm3d_1", "--pose", "guessed"], ["--scene", "hm3d_1", "--routes", "0"],
                 ["--floorplan", "hm3d_1"]):
         p = run_cli("navigate", *bad)
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, (bad, p.stderr)
+
+
+def _agent():
+    g = nx.Graph()
+    g.add_node(0, x=1.0, y=1.0)
+    return NavigationAgent.for_environment("ours", g, np.ones((5, 5), bool), load_environment())
+
+
+def test_the_path_for_mppi_starts_ahead_of_the_robot_not_at_a_node_behind_it():
+    from fprepro.navigation.mppi import ObstacleField
+    agent = _agent()
+    # two nodes 5 cm apart 0.5 m behind the robot (an interlayer pair), then the path goes on ahead
+    agent.path_odom = np.array([[13.44, 5.41], [13.46, 5.36], [11.54, 5.10], [10.65, 5.25]])
+    xy = np.array([12.93, 5.30])
+    out = agent.path_ahead(xy, ObstacleField.empty())
+    np.testing.assert_allclose(out, [xy, [11.54, 5.10], [10.65, 5.25]])
+    # a wall between the robot and the point ahead: the path keeps the segment's start
+    occ = np.zeros((40, 40), bool)
+    occ[:, 24] = True                                   # x in [12.2, 12.3) on 0.05 m cells from (11.0, 4.5)
+    field = ObstacleField(occ, (11.0, 4.5), 0.05)
+    out = agent.path_ahead(xy, field)
+    np.testing.assert_allclose(out[1], [13.46, 5.36])
+
+
+def test_an_agent_without_a_scale_estimate_turns_on_the_spot():
+    from fprepro.geometry import Pose2D
+    agent = _agent()
+    v, w, arrived = agent.step(0.0, None, None, Pose2D(0.0, 0.0, 0.0), None, np.array([3.0, 3.0]))
+    assert v == 0.0 and w != 0.0 and not arrived

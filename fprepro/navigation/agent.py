@@ -258,9 +258,9 @@ class NavigationAgent:
              pixels_per_meter: float | None, goal_px: np.ndarray) -> tuple[float, float, bool]:
         """``(v, omega, arrived)`` for time ``t`` (s), this frame's perception and the pose source's pose
         (floorplan pixels) and scale (pixels per metre; None while a localizer has no estimate yet)."""
-        odom = result.odom
         if pixels_per_meter is None:                   # the localizer has no scale yet: look round on the spot
             return 0.0, NO_PATH_TURN, False
+        odom = result.odom
         to_fp = odometry_to_floorplan(odom, pose_px, pixels_per_meter)
         goal_odom = to_fp.inverse().apply(np.asarray(goal_px, float)[None])[0]
         if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < self.nav.goal_tolerance:
@@ -283,19 +283,20 @@ class NavigationAgent:
         v, w = self.mppi.command(odom.as_array(), self.path_ahead(np.array([odom.x, odom.y]), field), field)
         return v, w, False
 
-    def path_ahead(self, xy: np.ndarray, field: ObstacleField) -> np.ndarray:
+    def path_ahead(self, xy: np.ndarray, field: ObstacleField, segments: int = 10) -> np.ndarray:
         """The global path from the robot at ``xy`` (odometry metres) on, for MPPI.
 
-        A graph path starts at the node nearest the robot, which is often behind it; MPPI would then
-        first drive back to that node.  Leading points are dropped while the robot is already past them
-        (its projection on the segment to the next point lies beyond the first) and the straight line
-        to the next point is clear by the robot radius in the egocentric map."""
-        path = self.path_odom
-        while len(path) >= 2:
-            a, b = path[0], path[1]
-            ab = b - a
-            past = float(np.dot(xy - a, ab)) > 0.0
-            if not (past and _clear(xy, b, field, self.robot_radius_m)):
-                break
-            path = path[1:]
-        return np.vstack([xy, path])
+        A graph path starts at the node nearest the robot, which is often behind it (and an interlayer
+        edge can put two nodes a few centimetres apart there); MPPI would first drive back to it.  The
+        robot is projected on the path's first ``segments`` segments; the path continues from the end of
+        the nearest segment when the straight line to that point is clear by the robot radius in the
+        egocentric map, else from its start."""
+        p = self.path_odom
+        n = min(len(p) - 1, segments)
+        if n < 1:
+            return np.vstack([xy, p])
+        a, ab = p[:n], p[1:n + 1] - p[:n]
+        t = np.clip(np.einsum("ij,ij->i", xy - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+        k = int(np.argmin(np.hypot(*(a + t[:, None] * ab - xy).T)))
+        start = k + 1 if _clear(xy, p[k + 1], field, self.robot_radius_m) else k
+        return np.vstack([xy, p[start:]])
