@@ -1,7 +1,8 @@
 """``python -m fprepro reproduce``: run every notebook headless with papermill.
 
-Executed notebooks go to ``results/notebooks/``, figures to ``results/figures/``
-(the notebooks save them there).  The profile (``quick`` or ``full``) is passed
+Executed notebooks go to ``results/notebooks/`` (and as HTML beside them), figures to
+``results/figures/`` (the notebooks save them there), and ``results/index.html`` shows Table II and
+Table III beside the paper's numbers with every figure (:mod:`fprepro.eval.report`).  The profile (``quick`` or ``full``) is passed
 as the ``profile`` parameter and as ``FPREPRO_PROFILE``.
 """
 from __future__ import annotations
@@ -49,11 +50,16 @@ def run_reproduce(args) -> int:
     out = results_dir("notebooks")
     os.environ["FPREPRO_PROFILE"] = args.profile
     os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (console.headless)
+    timings = {}
     for book in books:
         t = time.perf_counter()
         with quiet_fds(stdout=False, stderr=True):     # the kernel's start-up warnings; failures still raise
             pm.execute_notebook(str(book), str(out / book.name), parameters=notebook_parameters(book, args.profile),
                                 cwd=str(book.parent), progress_bar=False, kernel_name="python3")
-        print(f"{book.name}: ok in {time.perf_counter() - t:.0f} s -> {out / book.name}")
-    print(f"{len(books)} notebooks executed; figures in {results_dir('figures')}")
+        timings[book.stem] = time.perf_counter() - t
+        print(f"{book.name}: ok in {timings[book.stem]:.0f} s -> {out / book.name}", flush=True)
+    from fprepro.eval.report import export_notebooks, write_index   # nbconvert: loaded only for this command
+    export_notebooks(out)
+    index = write_index(args.profile, timings=timings)
+    print(f"{len(books)} notebooks executed; figures in {results_dir('figures')}; the page: {index}")
     return 0

@@ -78,3 +78,10 @@ def test_an_agent_without_a_scale_estimate_turns_on_the_spot():
     agent = _agent()
     v, w, arrived = agent.step(0.0, None, None, Pose2D(0.0, 0.0, 0.0), None, np.array([3.0, 3.0]))
     assert v == 0.0 and w != 0.0 and not arrived
+
+
+def test_the_same_seed_gives_the_same_episode_byte_for_byte():
+    args = ("navigate", "--scene", "hm3d_1", "--method", "ours", "--routes", "1", "--seed", "3", "--json")
+    a, b = run_cli(*args), run_cli(*args)
+    assert a.returncode == 0, a.stderr
+    assert a.stdout == b.stdout and '"success": true' in a.stdout, (a.stdout, b.stdout)

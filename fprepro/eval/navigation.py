@@ -196,14 +196,20 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     a few centimetres (two pieces of furniture 0.45 m apart) is a test of the simulator's contact model,
     not of the planner."""
     mpp = sim.world.meters_per_pixel
-    reach = configuration_space(sim.world.free_with_clutter(), (radius_m + 0.1) / mpp)
-    nodes = [n_ for n_ in graph.nodes if reach[int(graph.nodes[n_]["y"]), int(graph.nodes[n_]["x"])]]
-    if len(nodes) < 2:
-        raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive")
-    xy = np.array([[graph.nodes[k]["x"], graph.nodes[k]["y"]] for k in nodes], float) + 0.5
     cs, wide = robot_cspace(sim, radius_m), robot_cspace(sim, radius_m + PASSAGE_MARGIN_M)
+    nodes = [n_ for n_ in graph.nodes if wide[int(graph.nodes[n_]["y"]), int(graph.nodes[n_]["x"])]]
+    if len(nodes) < 2:
+        raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive with room "
+                           "to spare; is --meters-per-pixel right?")
+    xy = np.array([[graph.nodes[k]["x"], graph.nodes[k]["y"]] for k in nodes], float) + 0.5
     rng = np.random.default_rng(seed)
+    ok = wide[np.floor(xy[:, 1]).astype(int), np.floor(xy[:, 0]).astype(int)]    # the pixel geodesic_m checks
+    if ok.sum() < 2:
+        raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive with room "
+                           "to spare; is --meters-per-pixel right?")
     here = xy[rng.integers(len(xy))]
+    while not ok[np.flatnonzero((xy == here).all(axis=1))[0]]:
+        here = xy[rng.integers(len(xy))]
     routes = []
     for _ in range(50 * n):
         if len(routes) == n:
@@ -275,6 +281,9 @@ def table3(profile: str = "quick", seeds: int = 1, progress=print, episodes: dic
             r[sc].update({f"{k}_std": float(np.std([c[k] for c in cells[row][sc]])) for k in ("sr", "spl", "spl_first")})
             r[sc]["routes"] = cells[row][sc][0]["routes"]
         r["average"] = {k: float(np.mean([r[sc][k] for sc in scenes])) for k in ("sr", "spl", "spl_first")}
+        per_seed = [[np.mean([cells[row][sc][i][k] for sc in scenes]) for i in range(seeds)]
+                    for k in ("sr", "spl", "spl_first")]
+        r["average"].update({f"{k}_std": float(np.std(v)) for k, v in zip(("sr", "spl", "spl_first"), per_seed)})
         table["rows"][row] = r
     return table
 
@@ -284,13 +293,15 @@ def table3_markdown(table: dict) -> str:
     cols = table["scenes"] + ["average"]
     head = "| method | " + " | ".join(f"{sc} SR | {sc} SPL | {sc} SPL_first" for sc in cols) + " |"
     lines = [head, "|---" * (3 * len(cols) + 1) + "|"]
-    for row, values in table["rows"].items():
-        cells = []
+    for row in [r for r, *_ in TABLE3_ROWS if r in table["rows"]]:
+        values, cells = table["rows"][row], []
         for sc in cols:
             p = paper["rows"].get(row, {}).get(paper["scene_map"].get(sc, sc), {})
-            cells += [f"{values[sc][k]:.2f}" + (f" ({p[k]:.2f})" if k in p else "") for k in ("sr", "spl", "spl_first")]
+            cells += [f"{values[sc][k]:.2f}" + (f" ± {values[sc][k + '_std']:.2f}" if table["seeds"] > 1 and
+                                                 k + "_std" in values[sc] else "")
+                      + (f" ({p[k]:.2f})" if k in p else "") for k in ("sr", "spl", "spl_first")]
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
-    lines += ["", f"Kit's value (paper's value in brackets). Profile {table['profile']}, {table['seeds']} seed(s); "
+    lines += ["", f"Kit's value (± std over seeds when there are several; paper's value in brackets). Profile {table['profile']}, {table['seeds']} seed(s); "
                   f"{table['note']}. Success: stopped within 0.4 m of the goal within 3x the shortest path at v_max "
                   "+ 20 s; SPL against the geodesic on the true free space with clutter, eroded by the robot radius."]
     return "\n".join(lines)

@@ -11,7 +11,7 @@ of ``navigate``) -- and reports medians in milliseconds:
 - ``plan_graph_ms``: one weighted A* on ``H`` (the agent's replans), and its peer ``plan_grid_ms``:
   the Floorplan Grid baseline's 8-connected A* on the inflated floorplan image, from the same pose to
   the same goal at the same scale, in the same run; ``grid_over_graph`` is their ratio;
-- ``mppi_ms``: one MPPI command.
+- ``mppi_ms``: one MPPI command; ``perception_ms`` and ``localization_ms``: the two largest parts of a step.
 
 Targets: ``grid_over_graph`` >= 10 (the paper's case for a sparse graph) and ``step_ms`` <= 33 ms on
 2 cores (three times real time at the LiDAR's 10 Hz).
@@ -73,7 +73,7 @@ def run(args) -> dict:
     encoder = load_encoder()
     loc = ScalelessLocalizer(PreparedFloorplan.build(plan, encoder, interpretation=it), encoder,
                              np.random.default_rng(0))
-    t = {k: [] for k in ("graph_update", "plan_graph", "plan_grid", "mppi", "step")}
+    t = {k: [] for k in ("perception", "localization", "graph_update", "plan_graph", "plan_grid", "mppi", "step")}
     agent.update_maps = _timed(agent.update_maps, [])          # all frames; kept below for waypoint frames
     update_all = agent.update_maps.__wrapped__
     graph_planner = agent._graph_plan
@@ -92,7 +92,10 @@ def run(args) -> dict:
             waypoints = k % WAYPOINT_EVERY == 0
             t0 = time.perf_counter()
             result = perception.step(obs, waypoints=waypoints)
+            t1 = time.perf_counter()
             est = loc.step(result.outer_boundary, obs.odometry)
+            t["perception"].append((t1 - t0) * 1000)
+            t["localization"].append((time.perf_counter() - t1) * 1000)
             agent.update_maps = _timed(update_all, t["graph_update"]) if waypoints else update_all
             agent._graph_plan = _timed(graph_planner, t["plan_graph"])
             v, w, arrived = agent.step(sim.time, result, obs.cloud, est.pose, est.pixels_per_meter, goal)
@@ -106,10 +109,12 @@ def run(args) -> dict:
             if arrived:
                 break
             sim.command(v, w)
-    med = {k: float(np.median(v[5:] if k in ("step", "mppi") else v)) if v else None for k, v in t.items()}
+    warm = ("step", "mppi", "perception", "localization")
+    med = {k: float(np.median(v[5:] if k in warm else v)) if v else None for k, v in t.items()}
     ratio = med["plan_grid"] / med["plan_graph"] if med["plan_grid"] and med["plan_graph"] else None
     return {"scene": args.scene, "frames": len(t["step"]) - 5, "pose": "estimated",
-            "step_ms": round(med["step"], 2), "graph_update_ms": _r(med["graph_update"]),
+            "step_ms": round(med["step"], 2), "perception_ms": _r(med["perception"]),
+            "localization_ms": _r(med["localization"]), "graph_update_ms": _r(med["graph_update"]),
             "plan_graph_ms": _r(med["plan_graph"]), "plan_grid_ms": _r(med["plan_grid"]),
             "grid_over_graph": _r(ratio, 1), "mppi_ms": _r(med["mppi"]),
             "plans": len(t["plan_graph"]), "waypoint_nodes": len(agent.graph.nodes("waypoint")),

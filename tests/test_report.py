@@ -1,0 +1,32 @@
+"""results/index.html (fprepro.eval.report): tables beside the paper's numbers with the difference, figures."""
+import json
+
+from fprepro.eval.report import comparison, write_index
+from fprepro.paths import DATA
+
+
+def _table3():
+    cell = {"sr": 1.0, "spl": 0.9, "spl_first": 0.8}
+    return {"profile": "quick", "seeds": 1, "scenes": ["hm3d_1"], "note": "a hand-made table",
+            "rows": {"SLAM": {"hm3d_1": cell, "average": cell}, "Ours, estimated pose": {"hm3d_1": cell, "average": cell}}}
+
+
+def test_a_cell_shows_the_kit_the_paper_and_the_difference():
+    paper = json.loads((DATA / "paper_table3.json").read_text())
+    rows = comparison("table3", _table3(), paper)
+    assert rows[0][:4] == ["method", "hm3d_1 SR", "hm3d_1 SPL", "hm3d_1 SPL_FIRST"]
+    slam = rows[1]
+    # the paper's SLAM on scene 9 (hm3d_1): SR 1.00, SPL 0.96, SPL_first 0.91
+    assert slam[1:4] == ["1.000 (1.000, +0.000)", "0.900 (0.960, -0.060)", "0.800 (0.910, -0.110)"]
+    assert rows[2][1] == "1.000"                     # no paper value for the kit's own row: the value alone
+
+
+def test_the_index_page_has_both_tables_every_figure_and_says_its_profile(tmp_path):
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "tables" / "table3_quick.json").write_text(json.dumps(_table3()))
+    (tmp_path / "figures" / "08_episode.png").write_bytes(b"\x89PNG")
+    page = write_index("quick", tmp_path).read_text()
+    assert "Profile: <b>quick</b>" in page and "the quick profile" in page
+    assert "0.900 (0.960, -0.060)" in page and "figures/08_episode.png" in page
+    assert "table2_quick.json is missing" in page     # a table not computed yet is said to be missing
