@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "fprepro.perception.cli",
     "fprepro.localization.cli",
     "fprepro.navigation.cli",
+    "fprepro.eval.byo",
     "fprepro.reproduce",
 )
 BENCH_MODULES = {

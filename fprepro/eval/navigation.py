@@ -20,7 +20,8 @@ driven path; ``SPL_first`` is the first route's.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 from skimage.graph import MCP_Geometric
@@ -35,7 +36,7 @@ from fprepro.navigation.agent import NavigationAgent
 from fprepro.paths import DATA, REPO, write_table
 from fprepro.perception.pipeline import Perception
 from fprepro.sensors import Observation, OdometryIncrement
-from fprepro.sim.config import Environment, load_environment
+from fprepro.sim.config import Environment, SceneSpec, load_environment
 from fprepro.sim.simulation import make_simulation
 from fprepro.sim.world import configuration_space
 
@@ -229,6 +230,19 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     if len(routes) < n:
         raise FpreproError(f"only {len(routes)} of {n} routes of {min_m:g}-{max_m:g} m found on this floorplan")
     return routes
+
+
+def user_scene(floorplan: str, meters_per_pixel: float, seed: int, n: int, env: Environment):
+    """A user's floorplan as a one-off catalogue scene (default clutter, seed ``seed``) with ``n`` generated
+    routes: ``(name, routes, environment with the scene)``."""
+    plan = open_floorplan(floorplan)
+    clutter = replace(env.default_clutter, seed=int(seed))
+    with make_simulation(plan, meters_per_pixel, None, clutter, seed, env) as sim:
+        routes = generated_routes(sim, interpret(plan).graph, n, seed, radius_m=env.robot.radius)
+    name = f"user/{plan.name}"
+    source = str(Path(floorplan).resolve()) if Path(floorplan).exists() else floorplan
+    scene = SceneSpec(name, source, meters_per_pixel, clutter=clutter, nav_routes=tuple(routes))
+    return name, routes, replace(env, scenes={**env.scenes, name: scene})
 
 
 # ---------------------------------------------------------------------------- Table III

@@ -17,12 +17,14 @@ and the version of the code that produced them (:func:`fprepro.paths.code_versio
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
 from scipy import ndimage
 
 from fprepro.errors import FpreproError
+from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.io import Floorplan
 from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, pixels_to_meters
@@ -261,3 +263,18 @@ def generated_route(graph: nx.Graph, reachable: np.ndarray, places: int = 6, see
         left.remove(nxt)
     return [tuple(map(float, xy[i])) for i in order]
 
+
+
+def user_route_spec(floorplan: str, meters_per_pixel: float, seed: int, frames: int, env: Environment | None = None,
+                    kidnap_at_s: float | None = None) -> RouteSpec:
+    """A seeded route through six far-apart reachable FTG nodes of a user's floorplan, in a world cluttered
+    with the default clutter (seed ``seed``) at the true scale ``meters_per_pixel``."""
+    env = env or load_environment()
+    plan = open_floorplan(floorplan)
+    clutter = replace(env.default_clutter, seed=int(seed))
+    with make_simulation(plan, meters_per_pixel, None, clutter, seed, env) as sim:
+        reach = reachable_cells(sim)
+    places = generated_route(interpret(plan).graph, reach, 6, seed)
+    source = str(Path(floorplan).resolve()) if Path(floorplan).exists() else floorplan
+    return RouteSpec(f"user/{plan.name}", source, tuple(places), meters_per_pixel, clutter, seed, frames,
+                     kidnap_at_s=kidnap_at_s)

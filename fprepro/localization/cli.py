@@ -103,6 +103,7 @@ def _check_localize_args(args) -> None:
 def run_localize(args) -> int:
     from fprepro.eval.localization import (PROFILE_FRAMES, run_method, scene_route,   # heavy: torch, pybullet
                                            setup_scene)
+    from fprepro.eval.recording import user_route_spec
     from fprepro.geometry import check_scale
     from fprepro.localization.amcl import AmclConfig
     from fprepro.localization.encoder import load_encoder
@@ -112,7 +113,8 @@ def run_localize(args) -> int:
     if args.scene:
         spec = scene_route(args.scene, args.profile, args.seed, env, kidnap_at_s=args.kidnap_at)
     else:
-        spec = _generated_route_spec(args, env, check_scale(args.sim_scale), PROFILE_FRAMES[args.profile])
+        spec = user_route_spec(args.floorplan, check_scale(args.sim_scale), args.seed, PROFILE_FRAMES[args.profile],
+                               env, args.kidnap_at)
     encoder = load_encoder()
     setup = setup_scene(spec, encoder)
     slow, fast = args.recovery or (0.0, 0.0)
@@ -131,19 +133,6 @@ def run_localize(args) -> int:
             if key in out:
                 print(f"{key.replace('_', ' ')}: {out[key]}")
     return 0
-
-
-def _generated_route_spec(args, env, scale: float, frames: int):
-    from fprepro.eval.recording import RouteSpec, generated_route, reachable_cells   # heavy: pybullet
-    from fprepro.floorplan.interpreter import interpret
-    from fprepro.sim.simulation import make_simulation
-    plan = open_floorplan(args.floorplan)
-    clutter = env.default_clutter.__class__(**{**env.default_clutter.__dict__, "seed": int(args.seed)})
-    with make_simulation(plan, scale, None, clutter, args.seed, env) as sim:
-        reach = reachable_cells(sim)
-    places = generated_route(interpret(plan).graph, reach, 6, args.seed)
-    return RouteSpec(f"user/{plan.name}", str(Path(args.floorplan).resolve()) if Path(args.floorplan).exists()
-                     else args.floorplan, tuple(places), scale, clutter, args.seed, frames, kidnap_at_s=args.kidnap_at)
 
 
 def run_table2(args) -> int:

@@ -36,7 +36,8 @@ def run_navigate(args) -> int:
         raise FpreproError(f"--routes must be at least 1, got {args.routes}")
     check_world_arguments(args)
     # heavy (pybullet): loaded only when the command runs
-    from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes
+    from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes, user_scene
+    from fprepro.geometry import check_scale
     from fprepro.sim.config import load_environment
     env = load_environment()
     n = args.routes or PROFILE_ROUTES[args.profile]
@@ -45,7 +46,7 @@ def run_navigate(args) -> int:
         routes = list(env.scene(args.scene).nav_routes)[:n] if args.routes else scene_routes(args.scene, args.profile, env)
         scene = args.scene
     else:
-        scene, routes, env = _floorplan_routes(args, env, n)
+        scene, routes, env = user_scene(args.floorplan, check_scale(args.sim_scale), args.seed, n, env)
     out = {"method": args.method, "pose": args.pose, **metrics(run_episodes(scene, args.method, routes, args.seed, env,
                                                                          pose=args.pose))}
     if args.json:
@@ -54,26 +55,6 @@ def run_navigate(args) -> int:
         print(f"{scene}: {args.method}, {len(routes)} routes: SR {out['sr']:.2f}, SPL {out['spl']:.2f}, "
               f"SPL_first {out['spl_first']:.2f}")
     return 0
-
-
-def _floorplan_routes(args, env, n: int):
-    """A user floorplan as a one-off catalogue scene, with ``n`` generated routes."""
-    from dataclasses import replace   # noqa: keeps the CLI's start-up light
-
-    from fprepro.eval.navigation import generated_routes
-    from fprepro.floorplan.interpreter import interpret
-    from fprepro.floorplan.sources import open_floorplan
-    from fprepro.geometry import check_scale
-    from fprepro.sim.config import SceneSpec
-    from fprepro.sim.simulation import make_simulation
-    plan = open_floorplan(args.floorplan)
-    clutter = replace(env.default_clutter, seed=int(args.seed))
-    scale = check_scale(args.sim_scale)
-    with make_simulation(plan, scale, None, clutter, args.seed, env) as sim:
-        routes = generated_routes(sim, interpret(plan).graph, n, args.seed, radius_m=env.robot.radius)
-    name = f"user/{plan.name}"
-    scene = SceneSpec(name, args.floorplan, scale, clutter=clutter, nav_routes=tuple(routes))
-    return name, routes, replace(env, scenes={**env.scenes, name: scene})
 
 
 def run_table3(args) -> int:
