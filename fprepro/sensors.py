@@ -87,7 +87,8 @@ class NavigationSpec:
     d_min: float = 0.5                 # a waypoint this close to an existing one is merged into it (m)
     floorplan_weight: float = 10.0     # w^f: cost and heuristic factor on entering a floorplan node
     replan_period: float = 2.0         # global replanning every T seconds (and when the next node is a floorplan node)
-    goal_tolerance: float = 0.4        # the robot stops this close to its goal (m): two robot radii
+    goal_tolerance: float = 0.4        # success: the robot stopped this close to its goal (m): two robot radii
+    stop_distance: float = 0.25        # the robot stops when its own pose estimate is this close to the goal (m)
     prune_blocked_edges: bool = True   # kit: drop edges of H the egocentric map shows blocked (False: the paper's H)
 
 

@@ -263,7 +263,7 @@ class NavigationAgent:
         odom = result.odom
         to_fp = odometry_to_floorplan(odom, pose_px, pixels_per_meter)
         goal_odom = to_fp.inverse().apply(np.asarray(goal_px, float)[None])[0]
-        if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < self.nav.goal_tolerance:
+        if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < self.nav.stop_distance:
             return 0.0, 0.0, True
         self.update_maps(result, cloud, to_fp)
         if t < self._recover_until:

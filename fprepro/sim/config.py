@@ -218,6 +218,10 @@ def check_environment(env: Environment) -> None:
         raise FpreproError(f"robot.toml: inconsistent lidar {l}")
     if not env.default_clutter.kinds:
         raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
+    n = env.navigation
+    if not 0 < n.stop_distance <= n.goal_tolerance or n.d_min <= 0 or n.floorplan_weight < 1 or n.replan_period <= 0:
+        raise FpreproError(f"robot.toml [navigation]: inconsistent {n} (0 < stop_distance <= goal_tolerance, "
+                           "d_min > 0, floorplan_weight >= 1, replan_period > 0)")
 
 
 def floorplan_for(scene: SceneSpec) -> Floorplan:
