@@ -188,16 +188,17 @@ DETOUR_LIMIT = 1.15          # ... and be at most this much longer than the geod
 
 
 def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_m: float = 12.0,
-                     radius_m: float = 0.2) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+                     radius_m: float = 0.2, margin_m: float = PASSAGE_MARGIN_M
+                     ) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """``n`` point-goal routes chained through FTG nodes the robot can reach (each route starts where the
     last ended), every one with a geodesic length in ``[min_m, max_m]`` (pixels out; seeded).
 
-    A route is kept only if it can be driven with ``PASSAGE_MARGIN_M`` to spare on each side of the robot
+    A route is kept only if it can be driven with ``margin_m`` to spare on each side of the robot
     at most ``DETOUR_LIMIT`` times longer than its geodesic: a shortest way through a gap the robot fits by
     a few centimetres (two pieces of furniture 0.45 m apart) is a test of the simulator's contact model,
     not of the planner."""
     mpp = sim.world.meters_per_pixel
-    cs, wide = robot_cspace(sim, radius_m), robot_cspace(sim, radius_m + PASSAGE_MARGIN_M)
+    cs, wide = robot_cspace(sim, radius_m), robot_cspace(sim, radius_m + margin_m)
     nodes = [n_ for n_ in graph.nodes if wide[int(graph.nodes[n_]["y"]), int(graph.nodes[n_]["x"])]]
     if len(nodes) < 2:
         raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive with room "
@@ -232,13 +233,19 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     return routes
 
 
+USER_ROUTE_FRACTION = 0.35   # a user's plan: routes at least this fraction of its diagonal long (at most 5 m)
+
+
 def user_scene(floorplan: str, meters_per_pixel: float, seed: int, n: int, env: Environment):
     """A user's floorplan as a one-off catalogue scene (default clutter, seed ``seed``) with ``n`` generated
-    routes: ``(name, routes, environment with the scene)``."""
+    routes (geodesic from ``min(5 m, 0.35 x the plan's diagonal)`` to 12 m): ``(name, routes, environment
+    with the scene)``."""
     plan = open_floorplan(floorplan)
     clutter = replace(env.default_clutter, seed=int(seed))
+    extent_m = float(np.hypot(*plan.free.shape)) * meters_per_pixel
+    min_m = min(5.0, USER_ROUTE_FRACTION * extent_m)     # a small flat has no 5 m route: far apart for its size
     with make_simulation(plan, meters_per_pixel, None, clutter, seed, env) as sim:
-        routes = generated_routes(sim, interpret(plan).graph, n, seed, radius_m=env.robot.radius)
+        routes = generated_routes(sim, interpret(plan).graph, n, seed, min_m=min_m, radius_m=env.robot.radius)
     name = f"user/{plan.name}"
     source = str(Path(floorplan).resolve()) if Path(floorplan).exists() else floorplan
     scene = SceneSpec(name, source, meters_per_pixel, clutter=clutter, nav_routes=tuple(routes))
