@@ -209,9 +209,10 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     if ok.sum() < 2:
         raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive with room "
                            "to spare; is --meters-per-pixel right?")
-    here = xy[rng.integers(len(xy))]
-    while not ok[np.flatnonzero((xy == here).all(axis=1))[0]]:
-        here = xy[rng.integers(len(xy))]
+    i = rng.integers(len(xy))
+    while not ok[i]:
+        i = rng.integers(len(xy))
+    here = xy[i]
     routes = []
     for _ in range(50 * n):
         if len(routes) == n:
