@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "fprepro.localization.cli",
     "fprepro.navigation.cli",
     "fprepro.eval.byo",
+    "fprepro.eval.sweep_cli",
     "fprepro.reproduce",
 )
 BENCH_MODULES = {

@@ -46,7 +46,9 @@ def run_table_command(args, make, markdown, write) -> int:
         raise FpreproError(f"--seeds must be at least 1, got {args.seeds}")
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     t0 = time.time()
-    table = make(args.profile, args.seeds, progress=log)
+    if args.workers is not None and args.workers < 1:
+        raise FpreproError(f"--workers must be at least 1, got {args.workers}")
+    table = make(args.profile, args.seeds, progress=log, workers=args.workers, scheduler=args.scheduler)
     table["seconds"] = round(time.time() - t0, 1)
     paths = write(table)
     if args.json:
@@ -77,7 +79,13 @@ def interact(function, **controls):
 
 
 def add_table_arguments(parser) -> None:
-    """``--profile``, ``--seeds`` and ``--json`` of the table commands (:func:`run_table_command`)."""
+    """``--profile``, ``--seeds``, ``--workers``, ``--scheduler`` and ``--json`` of the table commands
+    (:func:`run_table_command`; the episodes run as in ``python -m fprepro sweep``)."""
     parser.add_argument("--profile", choices=("quick", "full"), default="quick")
-    parser.add_argument("--seeds", type=int, default=1, metavar="N")
+    parser.add_argument("--seeds", type=int, default=1, metavar="N",
+                        help="seeds (SeedSequence(0).spawn(N)); the table reports mean ± std over them")
+    parser.add_argument("--workers", type=int, default=None, metavar="W",
+                        help="Dask LocalCluster worker processes (default: 1 for one seed, else 2)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run the episodes on an existing Dask cluster, e.g. tcp://host:8786")
     parser.add_argument("--json", action="store_true", help="print the table as one JSON object")

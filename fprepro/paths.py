@@ -80,3 +80,16 @@ def write_table(stem: str, table: dict, markdown: str) -> tuple[Path, Path]:
     j.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
     m.write_text(markdown + "\n")
     return j, m
+
+
+def kit_version() -> str:
+    """A short hash of everything that decides a result: the package's source, ``environment/`` (robot,
+    sensors, scenes) and ``data/`` (the shipped encoder, the paper's numbers).  A stage or a result
+    cached under it is redone after any edit to any of them."""
+    h = hashlib.sha256()
+    files = sorted((REPO / "fprepro").rglob("*.py")) + sorted(ENVIRONMENT.glob("*")) + sorted(DATA.glob("*"))
+    for f in files:
+        if f.is_file():
+            h.update(str(f.relative_to(REPO)).encode())
+            h.update(file_sha256(f).encode())
+    return h.hexdigest()[:16]

@@ -30,3 +30,29 @@ def test_the_index_page_has_both_tables_every_figure_and_says_its_profile(tmp_pa
     assert "Profile: <b>quick</b>" in page and "the quick profile" in page
     assert "0.900 (0.960, -0.060)" in page and "figures/08_episode.png" in page
     assert "table2_quick.json is missing" in page     # a table not computed yet is said to be missing
+
+
+def test_reproduce_skips_a_notebook_only_when_notebook_profile_and_kit_are_the_same(tmp_path):
+    from fprepro.reproduce import read_stamps, stage_key, write_stamps
+    book = tmp_path / "01_x.ipynb"
+    book.write_text('{"cells": []}')
+    key = stage_key(book, "quick", "kit-a")
+    assert key == stage_key(book, "quick", "kit-a")
+    assert key != stage_key(book, "full", "kit-a") and key != stage_key(book, "quick", "kit-b")
+    book.write_text('{"cells": [1]}')
+    assert stage_key(book, "quick", "kit-a") != key, "an edited notebook is rerun"
+    write_stamps(tmp_path, {book.name: {"key": key, "seconds": 3.0}})
+    assert read_stamps(tmp_path)[book.name]["key"] == key and read_stamps(tmp_path / "none") == {}
+
+
+def test_kit_version_follows_the_package_source(tmp_path, monkeypatch):
+    from fprepro import paths
+    before = paths.kit_version()
+    fake = tmp_path / "fprepro"
+    fake.mkdir()
+    (fake / "a.py").write_text("x = 1\n")
+    for name, folder in (("REPO", tmp_path), ("ENVIRONMENT", tmp_path / "environment"), ("DATA", tmp_path / "data")):
+        monkeypatch.setattr(paths, name, folder)
+    one = paths.kit_version()
+    (fake / "a.py").write_text("x = 2\n")
+    assert paths.kit_version() != one and one != before

@@ -21,9 +21,11 @@ import html
 import json
 import shutil
 import tempfile
+from dataclasses import asdict
 from pathlib import Path
 
 from fprepro.errors import FpreproError
+from fprepro.floorplan.sources import RAW
 from fprepro.geometry import check_scale
 
 
@@ -35,6 +37,8 @@ def add_commands(sub) -> None:
     p.add_argument("--floorplan", required=True, metavar="IMAGE", help="a floorplan image (free space light)")
     p.add_argument("--meters-per-pixel", dest="sim_scale", type=float, required=True, metavar="S",
                    help="true scale of the plan (simulator and evaluator only)")
+    p.add_argument("--no-cleanup", dest="cleanup", action="store_false",
+                   help="use the image as it is (default: the interpreter's clean-up for real plans)")
     p.add_argument("--goals", type=int, default=2, metavar="N", help="point goals navigated (default 2)")
     p.add_argument("--seed", type=int, default=0, metavar="K")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; must not hold a run)")
@@ -51,7 +55,8 @@ def run_pipeline(args) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".fprepro-run-", dir=out.parent))
     try:
-        summary = _run(args.floorplan, scale, args.goals, args.seed, tmp)
+        source = args.floorplan if args.cleanup else RAW + args.floorplan
+        summary = _run(source, scale, args.goals, args.seed, tmp)
         out.mkdir(exist_ok=True)
         for f in tmp.iterdir():
             shutil.move(str(f), str(out / f.name))
@@ -104,7 +109,8 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     plt.close(fig)
     summary = {"floorplan": str(floorplan), "nodes": it.graph.number_of_nodes(), "ate_m": loc["ate_m"],
                "rpe_m": loc["rpe_m"], "scale_estimate": loc["scale_estimate"], "scale_true": scale,
-               "sr": nav["sr"], "spl": nav["spl"], "routes": nav["routes"]}
+               "sr": nav["sr"], "spl": nav["spl"], "routes": nav["routes"],
+               "cleanup": None if plan.meta.get("cleanup") is None else asdict(plan.meta["cleanup"])}
     (folder / "summary.json").write_text(json.dumps(summary, indent=1))
     (folder / "report.html").write_text(_report(summary), encoding="utf-8")
     return {k: v for k, v in summary.items() if k != "routes"}

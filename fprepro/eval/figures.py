@@ -90,3 +90,73 @@ def draw_errors(episodes: dict[str, Episode], tolerance_m: float = 0.5, mark_fra
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def draw_scale_sweep(table: dict):
+    """Beyond the paper: ATE against the scale handed to AMCL (``s x`` the true one, log axis), error bars
+    over seeds; ours, never told ``s``, as a flat line per scene (``sweep --experiment scale``)."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    s = np.array(table["scales"])
+    for k, sc in enumerate(table["scenes"]):
+        color = plt.cm.tab10(k)
+        a = table["amcl"][sc]
+        ax.errorbar(s, [a[repr(float(v))]["ate_m"] for v in s], [a[repr(float(v))]["ate_std"] for v in s], fmt="o-", color=color,
+                    capsize=3, label=f"AMCL, {sc}")
+        o = table["ours"][sc]
+        ax.axhline(o["ate_m"], color=color, ls="--", lw=1.5, label=f"ours (never told s), {sc}: {o['ate_m']:.2f} m")
+        ax.axhspan(o["ate_m"] - o["ate_std"], o["ate_m"] + o["ate_std"], color=color, alpha=0.12)
+    ax.set_xscale("log")
+    ax.minorticks_off()
+    ax.set_xticks(s)
+    ax.set_xticklabels([f"{v:g}" for v in s])
+    ax.set_yscale("log")
+    ax.set_xlabel("scale handed to AMCL (x the true metres per pixel)")
+    ax.set_ylabel("ATE (m, log)")
+    ax.set_title(f"ATE against the scale AMCL is given ({table['profile']} profile, {table['seeds']} seed(s))")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def draw_kidnap_recovery(table: dict):
+    """Beyond the paper: seconds from the teleport until the error stays below 0.5 m, per method (mean ± std
+    over the episodes that recovered; the bar's label says how many did)."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    labels = list(table["methods"])
+    m = [table["methods"][k] for k in labels]
+    t = [x["recovery_s"] if x["recovery_s"] is not None else 0.0 for x in m]
+    e = [x["recovery_std_s"] or 0.0 for x in m]
+    bars = ax.barh(range(len(labels)), t, xerr=e, color=["tab:red"] + ["tab:blue"] * (len(labels) - 1), capsize=3)
+    for b, x, err in zip(bars, m, e):
+        text = (f"{x['recovered']}/{x['episodes']} recovered" if x["recovered"] else
+                f"never recovered (0/{x['episodes']})")
+        ax.text(b.get_width() + err + 0.02 * max(max(t), 1.0), b.get_y() + b.get_height() / 2, text,
+                va="center", fontsize=8)
+    ax.set_yticks(range(len(labels)))
+    ax.set_yticklabels(labels, fontsize=8)
+    ax.set_xlabel("recovery time after the kidnapping (s)")
+    ax.set_title(f"kidnapped at {table['kidnap_at_s']:g} s ({table['profile']} profile, {table['seeds']} seed(s))")
+    fig.tight_layout()
+    return fig
+
+
+def draw_scale_uncertainty(ep: Episode, title: str = ""):
+    """Beyond the paper: ours' scale estimate over a route as its error against the true scale (which the
+    robot was never told), in per cent, with the uncertainty the robot reports (± its relative std)."""
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    t = ep.rec.robot.stamps - ep.rec.robot.stamps[0]
+    err = 100.0 * (ep.scale_track / ep.rec.truth.meters_per_pixel - 1.0)
+    rel = 100.0 * np.minimum(np.nan_to_num(ep.scale_rel_std_track, nan=np.inf), 0.5)
+    ax.fill_between(t, err - rel, err + rel, color="tab:red", alpha=0.25, label="± the reported relative std")
+    ax.plot(t, err, "-", color="tab:red", lw=1.5, label="ours: estimate")
+    ax.axhline(0.0, color="k", ls="--", label="the true scale (never told to the robot)")
+    settled = np.isfinite(err) & (t > 1.0)
+    if settled.any():
+        span = max(1.0, 1.5 * float(np.max(np.abs(err[settled]) + rel[settled])))
+        ax.set_ylim(-span, span)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("scale error (%)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

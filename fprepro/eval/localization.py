@@ -39,7 +39,6 @@ from fprepro.geometry import Pose2D
 from fprepro.eval.recording import Recording, RouteSpec, record_route
 from fprepro.eval.trajectory import ate_rmse, rpe_rmse, write_tum
 from fprepro.localization.amcl import Amcl, AmclConfig
-from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import LocalizerConfig, PreparedFloorplan, ScalelessLocalizer
 from fprepro.paths import DATA, REPO, write_table
 from fprepro.sim.config import Environment, load_environment
@@ -73,6 +72,7 @@ class Episode:
     rec: Recording
     extra: dict = field(default_factory=dict)
     snapshots: dict = field(default_factory=dict)     # frame -> (particles (N, 3) px, hypotheses), ours only
+    scale_rel_std_track: np.ndarray | None = None     # (n,) ours: the relative std of its scale estimate per frame
 
     def errors_m(self) -> np.ndarray:
         """Position error per frame (metres, the evaluator's)."""
@@ -142,32 +142,35 @@ def setup_scene(spec: RouteSpec, encoder: SceneEncoder, config: LocalizerConfig 
 
 
 def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: str = "tracking",
-                variant: str = "kit", snapshot_frames: tuple[int, ...] = ()) -> Episode:
+                variant: str = "kit", snapshot_frames: tuple[int, ...] = (),
+                filter_config: LocalizerConfig | None = None) -> Episode:
     """The paper's method on a recording (``start``: ``tracking`` from the noisy true pose, or ``global``;
-    ``variant``: the filter of :data:`OURS_VARIANTS`, ``paper`` or ``kit``; the particles and hypotheses
-    of ``snapshot_frames`` are kept for figures)."""
+    ``variant``: the filter of :data:`OURS_VARIANTS`, ``paper`` or ``kit``, or ``filter_config``, a
+    :class:`LocalizerConfig` whose filter and sensor model replace the variant's; the particles and
+    hypotheses of ``snapshot_frames`` are kept for figures)."""
     if variant not in OURS_VARIANTS:
         raise FpreproError(f"unknown filter variant {variant!r}; use {' or '.join(OURS_VARIANTS)}")
     rec = setup.rec
     loc = ScalelessLocalizer(setup.prepared, encoder, np.random.default_rng(seed),
-                             filter_config=OURS_VARIANTS[variant])
+                             filter_config=filter_config or OURS_VARIANTS[variant])
     if start == "global":
         loc.start_global()
     else:
         p = start_pose_m(rec, seed)
         s = rec.truth.meters_per_pixel              # the evaluator converts the start into the floorplan frame
         loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
-    poses, scales, accepted, snaps = [], [], 0, {}
+    poses, scales, scale_std, accepted, snaps = [], [], [], 0, {}
     for i, hyps in enumerate(setup.hypotheses(encoder)):
         out = loc.filter_step(hyps, rec.robot.increment(i))
         if i in snapshot_frames:
             snaps[i] = (loc.pf.particles.copy(), list(hyps))
         poses.append(out.pose.as_array())
         scales.append(np.nan if out.estimated_m_per_px is None else out.estimated_m_per_px)
+        scale_std.append(np.nan if out.scale_rel_std is None else out.scale_rel_std)
         accepted += bool(hyps)
     return Episode("ours", None, np.array(poses), np.array(scales), rec,
                    {"variant": variant, "start": start, "frames_with_fit": accepted,
-                    "scale_rel_std": loc.scale.relative_std}, snaps)
+                    "scale_rel_std": loc.scale.relative_std}, snaps, np.array(scale_std))
 
 
 def clutter_free_recording(rec: Recording, plan: Floorplan) -> Recording:
@@ -247,52 +250,6 @@ def run_method(setup: SceneSetup, method: str, scale: float | None, encoder: Sce
 
 def paper_table2() -> dict:
     return json.loads((DATA / "paper_table2.json").read_text())
-
-
-def table2(profile: str = "quick", seeds: int = 1, scenes: tuple[str, ...] | None = None, progress=print,
-           standins: bool = True, setups: dict | None = None) -> dict:
-    """Table II: per row and scene, ATE and RPE (mean and std over seeds), the average over the evaluation
-    scenes and, with ``standins``, the simulated stand-in for the paper's real-world routes (the office).
-
-    ``setups`` (optional) maps ``(scene, seed)`` to a :class:`SceneSetup` of this profile; the ones
-    missing are built and added, so a notebook reuses recordings and hypotheses it already has."""
-    env = load_environment()
-    evaluation = tuple(scenes or env.evaluation_scenes)
-    standin = tuple(env.standin_scenes) if standins and scenes is None else ()
-    scenes = evaluation + standin
-    encoder = load_encoder()
-    setups = {} if setups is None else setups
-    cells: dict[str, dict[str, list]] = {row[0]: {sc: [] for sc in scenes} for row in TABLE2_ROWS}
-    scale_end = {sc: [] for sc in scenes}
-    for seed in range(seeds):
-        for sc in scenes:
-            if (sc, seed) not in setups:
-                setups[sc, seed] = setup_scene(scene_route(sc, profile, seed, env), encoder)
-            setup = setups[sc, seed]
-            for row, method, s, variant, _ in TABLE2_ROWS:
-                ep = run_method(setup, method, s, encoder, seed, variant=variant or "kit")
-                cells[row][sc].append(ep.summary())
-                if variant == "kit":
-                    scale_end[sc].append(ep.summary()["scale_estimate"])
-                progress(f"seed {seed} {sc} {row}: ATE {cells[row][sc][-1]['ate_m']:.3f} m, "
-                         f"RPE {cells[row][sc][-1]['rpe_m']:.4f} m ({len(setup.rec.robot)} frames)")
-    table = {"profile": profile, "seeds": seeds, "scenes": list(evaluation), "standins": list(standin), "rows": {},
-             "note": "ATE: RMSE of position error, no alignment; RPE: translation RMSE over one frame (0.1 s), "
-                     "evo's definition; metres"}
-    for row, *_ in TABLE2_ROWS:
-        r = {}
-        for sc in scenes:
-            ate = [c["ate_m"] for c in cells[row][sc]]
-            rpe = [c["rpe_m"] for c in cells[row][sc]]
-            r[sc] = {"ate_m": float(np.mean(ate)), "rpe_m": float(np.mean(rpe)),
-                     "ate_std": float(np.std(ate)), "rpe_std": float(np.std(rpe)),
-                     "frames": cells[row][sc][0]["frames"], "route_m": cells[row][sc][0]["route_m"]}
-        for key, group in (("average", evaluation), ("standin_average", standin)):
-            if group:
-                r[key] = {k: float(np.mean([r[sc][k] for sc in group])) for k in ("ate_m", "rpe_m")}
-        table["rows"][row] = r
-    table["scale_end"] = {sc: {"estimate": v, "true": env.scene(sc).true_meters_per_pixel} for sc, v in scale_end.items()}
-    return table
 
 
 def table2_markdown(table: dict) -> str:

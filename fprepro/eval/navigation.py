@@ -27,7 +27,7 @@ import numpy as np
 from skimage.graph import MCP_Geometric
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.interpreter import interpret
+from fprepro.floorplan.interpreter import InterpreterConfig, interpret
 from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, odometry_to_floorplan, relative_pose
 from fprepro.localization.encoder import load_encoder
@@ -39,6 +39,7 @@ from fprepro.sensors import Observation, OdometryIncrement
 from fprepro.sim.config import Environment, SceneSpec, load_environment
 from fprepro.sim.simulation import make_simulation
 from fprepro.sim.world import configuration_space
+from fprepro.stages import SceneEncoder
 
 BUDGET_FACTOR = 3.0
 BUDGET_MARGIN_S = 20.0
@@ -158,20 +159,22 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
 
 
 def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Environment | None = None,
-                 progress=None, pose: str = "truth") -> list[RouteResult]:
+                 progress=None, pose: str = "truth", interpreter: InterpreterConfig | None = None,
+                 encoder: SceneEncoder | None = None) -> list[RouteResult]:
     """``routes`` (``[(start_px, goal_px), ...]``) in sequence in ``scene``'s cluttered world, with the pose
     source ``pose`` (``truth`` or ``estimated``: the localization of III-C, one localizer for the whole
-    sequence, so its scale estimate carries over from route to route)."""
+    sequence, so its scale estimate carries over from route to route).  ``interpreter`` and ``encoder``
+    swap the FTG's making and the retrieval encoder (default: the kit's)."""
     if pose not in POSE_SOURCES:
         raise FpreproError(f"unknown pose source {pose!r}; use {' or '.join(POSE_SOURCES)}")
     env = env or load_environment()
     sc = env.scene(scene)
     plan = open_floorplan(sc.source, base=REPO)
-    it = interpret(plan)
+    it = interpret(plan, interpreter) if interpreter is not None else interpret(plan)
     agent = NavigationAgent.for_environment(method, it.graph, plan.free, env, seed)
     localizer = None
     if pose == "estimated":
-        encoder = load_encoder()
+        encoder = encoder if encoder is not None else load_encoder()
         prepared = PreparedFloorplan.build(plan, encoder, interpretation=it)   # after H copied the FTG
         localizer = ScalelessLocalizer(prepared, encoder, np.random.default_rng([seed, 31]))
     out = []
@@ -272,42 +275,6 @@ def scene_routes(scene: str, profile: str, env: Environment) -> list:
     if not routes:
         raise FpreproError(f"scene {scene} declares no navigation routes (nav_routes in scenes.toml)")
     return routes[:PROFILE_ROUTES[profile]]
-
-
-def table3(profile: str = "quick", seeds: int = 1, progress=print, episodes: dict | None = None) -> dict:
-    """Table III: per method and scene SR / SPL / SPL_first (mean and std over seeds) and the average.
-
-    ``episodes`` (optional, a dict) receives every run's :class:`RouteResult` list under
-    ``(row, scene, seed)``, trajectories included, for figures."""
-    env = load_environment()
-    scenes = PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
-    cells = {row: {sc: [] for sc in scenes} for row, *_ in TABLE3_ROWS}
-    for seed in range(seeds):
-        for sc in scenes:
-            for row, method, pose in TABLE3_ROWS:
-                results = run_episodes(sc, method, scene_routes(sc, profile, env), seed, env, pose=pose)
-                if episodes is not None:
-                    episodes[row, sc, seed] = results
-                cells[row][sc].append(metrics(results))
-                m = cells[row][sc][-1]
-                progress(f"seed {seed} {sc} {row}: SR {m['sr']:.2f} SPL {m['spl']:.2f} SPL_first {m['spl_first']:.2f}")
-    table = {"profile": profile, "seeds": seeds, "scenes": list(scenes),
-             "pose": {row: pose for row, _, pose in TABLE3_ROWS}, "rows": {},
-             "note": "pose source: ground-truth odometry, as in the paper (the robot is handed its true pose and "
-                     "scale), except 'Ours, estimated pose': noisy odometry and the robot's own localization and "
-                     "scale estimate (beyond the paper)"}
-    for row, *_ in TABLE3_ROWS:
-        r = {}
-        for sc in scenes:
-            r[sc] = {k: float(np.mean([c[k] for c in cells[row][sc]])) for k in ("sr", "spl", "spl_first")}
-            r[sc].update({f"{k}_std": float(np.std([c[k] for c in cells[row][sc]])) for k in ("sr", "spl", "spl_first")})
-            r[sc]["routes"] = cells[row][sc][0]["routes"]
-        r["average"] = {k: float(np.mean([r[sc][k] for sc in scenes])) for k in ("sr", "spl", "spl_first")}
-        per_seed = [[np.mean([cells[row][sc][i][k] for sc in scenes]) for i in range(seeds)]
-                    for k in ("sr", "spl", "spl_first")]
-        r["average"].update({f"{k}_std": float(np.std(v)) for k, v in zip(("sr", "spl", "spl_first"), per_seed)})
-        table["rows"][row] = r
-    return table
 
 
 def table3_markdown(table: dict) -> str:

@@ -16,6 +16,7 @@ and the version of the code that produced them (:func:`fprepro.paths.code_versio
 """
 from __future__ import annotations
 
+import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -193,7 +194,7 @@ def _plan(spec: RouteSpec) -> Floorplan:
 
 def _save(path, rec: Recording) -> None:
     r, t = rec.robot, rec.truth
-    tmp = path.with_suffix(".tmp.npz")
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")   # one per process: sweep workers record in parallel
     np.savez_compressed(tmp, stamps=r.stamps, outer=r.outer, outer_hit=r.outer_hit, slice=r.slice,
                         slice_hit=r.slice_hit, odometry=r.odometry, max_range=r.max_range,
                         truth=t.poses_m, meters_per_pixel=t.meters_per_pixel,

@@ -29,6 +29,16 @@ def _paper_row(table: str, row: str) -> str | None:
     return row
 
 
+def _row_order(table: str, rows: dict) -> list[str]:
+    """The table's rows in the paper's order (a table read back from JSON has them sorted by name)."""
+    if table == "table2":
+        from fprepro.eval.localization import TABLE2_ROWS as order   # torch, pybullet: only when shown
+    else:
+        from fprepro.eval.navigation import TABLE3_ROWS as order     # pybullet: only when shown
+    known = [r[0] for r in order if r[0] in rows]
+    return known + [r for r in rows if r not in known]
+
+
 def comparison(table: str, kit: dict, paper: dict) -> list[list[str]]:
     """Rows of strings: method, then per (scene, metric) ``kit (paper, diff)``; a header row first."""
     _, metrics = TABLES[table]
@@ -36,7 +46,8 @@ def comparison(table: str, kit: dict, paper: dict) -> list[list[str]]:
               if any(c in r for r in kit["rows"].values())]
     head = ["method"] + [f"{sc} {m.replace('_m', '').upper()}" for sc in scenes for m in metrics]
     out = [head]
-    for row, values in kit["rows"].items():
+    for row in _row_order(table, kit["rows"]):
+        values = kit["rows"][row]
         prow = paper["rows"].get(_paper_row(table, row) or "", {})
         cells = [row]
         for sc in scenes:
@@ -53,7 +64,7 @@ def comparison(table: str, kit: dict, paper: dict) -> list[list[str]]:
     return out
 
 
-def _html_table(rows: list[list[str]]) -> str:
+def html_table(rows: list[list[str]]) -> str:
     head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
     body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:])
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
@@ -91,7 +102,7 @@ def write_index(profile: str, results: Path | None = None, timings: dict | None 
             continue
         kit = json.loads(path.read_text())
         paper = json.loads((DATA / f"paper_{table}.json").read_text())
-        parts.append(_html_table(comparison(table, kit, paper)))
+        parts.append(html_table(comparison(table, kit, paper)))
         parts.append(f"<p class='note'>{html.escape(str(kit.get('note', '')))} Seeds: {kit.get('seeds')}.</p>")
     books = sorted((results / "notebooks").glob("[0-9][0-9]_*.html"))
     if books:

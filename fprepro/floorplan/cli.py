@@ -13,7 +13,7 @@ import numpy as np
 from fprepro.errors import FpreproError
 from fprepro.floorplan.figures import save_ftg_figure
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
-from fprepro.floorplan.sources import SOURCE_HELP, open_floorplan
+from fprepro.floorplan.sources import RAW, SOURCE_HELP, open_floorplan
 
 
 def add_commands(sub) -> None:
@@ -26,6 +26,9 @@ def add_commands(sub) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="folder to write graph.json, graph.png, scans.npz")
     p.add_argument("--threshold", type=float, default=None, metavar="T",
                    help="grey level 0-255 above which a pixel is free (default: Otsu's threshold)")
+    p.add_argument("--no-cleanup", dest="cleanup", action="store_false",
+                   help="read an image file as it is (default: remove text, dimension lines and door leaves, fill "
+                        "fixtures and hatching; fprepro.floorplan.cleanup)")
     p.add_argument("--prune-radius", type=float, default=None, metavar="R",
                    help="merge FTG vertices closer than R pixels (default: 3%% of the larger image side)")
     p.add_argument("--beams", type=int, default=360, metavar="N", help="beams per virtual scan (default 360)")
@@ -47,7 +50,7 @@ def _write_outputs(result, folder: Path) -> None:
 def run_interpret(args) -> int:
     if args.beams < 8:
         raise FpreproError(f"--beams must be at least 8, got {args.beams}")
-    plan = open_floorplan(args.image, args.threshold)
+    plan = open_floorplan(args.image if args.cleanup else RAW + args.image, args.threshold)
     result = interpret(plan, InterpreterConfig(prune_radius=args.prune_radius, beams=args.beams))
     if result.graph.number_of_nodes() == 0:
         raise FpreproError(f"{args.image}: the plan gave no FTG nodes; check the image or --threshold")

@@ -16,6 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from fprepro.errors import FpreproError
+from fprepro.floorplan.cleanup import clean_floorplan
 
 MIN_SIZE_PX = 32
 MIN_CLEARANCE_PX = 2.0
@@ -120,6 +121,14 @@ def read_gray(path: str | Path) -> np.ndarray:
     return img
 
 
-def load_floorplan(path: str | Path, threshold: float | None = None) -> Floorplan:
-    """Load a user's floorplan image (any OpenCV-readable file)."""
-    return from_array(read_gray(path), Path(path).name, threshold)
+def load_floorplan(path: str | Path, threshold: float | None = None, cleanup: bool = True) -> Floorplan:
+    """Load a user's floorplan image (any OpenCV-readable file), cleaned up by default
+    (:mod:`fprepro.floorplan.cleanup`: text, dimension lines, door leaves, fixtures, hatching; the
+    report is in ``meta["cleanup"]``)."""
+    name = Path(path).name
+    raw = from_array(read_gray(path), name, threshold, check=False)
+    if not cleanup:
+        return Floorplan(validate(raw.free, name), name, {"cleanup": None})
+    validate(raw.free, name)                 # the clean-up measures walls: the plan must have some
+    free, report = clean_floorplan(raw.free)
+    return Floorplan(validate(free, name), name, {"cleanup": report})

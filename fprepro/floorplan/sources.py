@@ -7,7 +7,8 @@
   seed), or ``generated:SEED,name=value,...`` with :class:`~fprepro.floorplan.generator.PlanSpec`
   fields set (pixels; e.g. ``generated:7,height=187,width=310,rooms=5,outside=10``);
 - anything else -- an image file (any OpenCV-readable file, free space bright), relative to
-  ``base`` when given and the file is not found as written.
+  ``base`` when given and the file is not found as written, cleaned up for the things real plans
+  draw (:mod:`fprepro.floorplan.cleanup`); ``raw:PATH`` reads it as it is.
 
 A file that exists wins over a map name, so a user's ``hm3d_1`` file is read as a file.
 """
@@ -45,11 +46,16 @@ def _generated_args(arg: str) -> tuple[int, dict]:
     return seed, overrides
 
 
+RAW = "raw:"        # a source prefix: the image file as it is, without the clean-up
+
+
 def open_floorplan(source: str, threshold: float | None = None, base: Path | str | None = None) -> Floorplan:
     """The floorplan ``source`` names (see the module docstring); ``threshold`` applies to image files only."""
     source = str(source)
+    cleanup = not source.startswith(RAW)
+    source = source[len(RAW):] if not cleanup else source
     if Path(source).exists():
-        return load_floorplan(source, threshold)
+        return load_floorplan(source, threshold, cleanup)
     kind, _, arg = source.partition(":")
     name = arg if kind == "hm3d" and arg else source
     if name in HM3D_SCENES or (kind == "generated" and arg):
@@ -60,8 +66,8 @@ def open_floorplan(source: str, threshold: float | None = None, base: Path | str
             return generated_plans([seed], **overrides)[0]
         return load_hm3d(name)
     if base is not None and (Path(base) / source).exists():
-        return load_floorplan(Path(base) / source, threshold)
-    return load_floorplan(source, threshold)
+        return load_floorplan(Path(base) / source, threshold, cleanup)
+    return load_floorplan(source, threshold, cleanup)
 
 
 def add_world_arguments(parser, scene_help: str, generated: str) -> None:

@@ -136,7 +136,8 @@ def run_localize(args) -> int:
 
 
 def run_table2(args) -> int:
-    from fprepro.eval.localization import table2, table2_markdown, write_table2   # heavy: torch, pybullet
+    from fprepro.eval.localization import table2_markdown, write_table2   # heavy: torch, pybullet
+    from fprepro.eval.sweep import table2   # heavy: torch, pybullet, dask
     return run_table_command(args, table2, table2_markdown, write_table2)
 
 

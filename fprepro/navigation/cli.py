@@ -58,5 +58,6 @@ def run_navigate(args) -> int:
 
 
 def run_table3(args) -> int:
-    from fprepro.eval.navigation import table3, table3_markdown, write_table3   # heavy: pybullet
+    from fprepro.eval.navigation import table3_markdown, write_table3   # heavy: pybullet
+    from fprepro.eval.sweep import table3   # heavy: pybullet, dask
     return run_table_command(args, table3, table3_markdown, write_table3)

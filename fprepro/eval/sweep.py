@@ -1,0 +1,565 @@
+"""Episodes as independent tasks, run serially or on Dask; Table II, Table III and the sweeps from them.
+
+Every experiment is a list of :class:`EpisodeTask` -- (experiment, scene, row or method, seed, parameter)
+-- and every task gives tidy rows (one per episode; one per route for navigation, whose routes are
+chained in one world).  The tables are computed from those rows only (:func:`table_from_rows`), so a
+table computed from a sweep's CSV equals the serial run's, and the same seed gives the same table.
+
+Experiments (:func:`make_tasks`):
+
+- ``table2`` -- paper Table II: every row of :data:`~fprepro.eval.localization.TABLE2_ROWS` on the
+  evaluation scenes and the office stand-ins;
+- ``table3`` -- paper Table III: every row of :data:`~fprepro.eval.navigation.TABLE3_ROWS`;
+- ``scale`` -- beyond the paper: AMCL handed ``s x`` the true scale, ``s`` in :data:`SCALES_GIVEN`,
+  beside ours (never told ``s``: one flat line);
+- ``kidnap`` -- beyond the paper: the route with the robot teleported at :data:`KIDNAP_AT_S`; frames
+  until each method's error stays below 0.5 m.
+
+Seeds: the episodes of seed index ``i`` use ``numpy.random.SeedSequence(root).spawn(n)[i]``
+(:func:`episode_seeds`), serial and distributed alike.  On Dask (:func:`run_dask`) each task runs
+in a worker process with one BLAS thread; a worker keeps the recordings, prepared floorplans and
+per-frame fits it has built (:class:`SetupCache`) for the next task of the same scene.
+"""
+from __future__ import annotations
+
+import csv
+import os
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fprepro.errors import FpreproError
+from fprepro.eval.localization import TABLE2_ROWS, SceneSetup, run_method, scene_route
+from fprepro.eval.navigation import PROFILE_SCENES, TABLE3_ROWS, RouteResult, run_episodes, scene_routes
+from fprepro.eval.recording import record_route
+from fprepro.floorplan.interpreter import InterpreterConfig, interpret
+from fprepro.floorplan.sources import open_floorplan
+from fprepro.localization.amcl import AmclConfig
+from fprepro.localization.encoder import load_encoder
+from fprepro.localization.localizer import PreparedFloorplan
+from fprepro.paths import REPO, config_hash, kit_version, results_dir
+from fprepro.sim.config import Environment, load_environment
+
+from fprepro.eval.experiment_names import EXPERIMENTS
+SCALES_GIVEN = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)     # the scale handed to AMCL, times the true one
+KIDNAP_AT_S = 10.0
+KIDNAP_METHODS = {"ours": ("ours", AmclConfig()), "AMCL nav2 defaults": ("amcl", AmclConfig()),
+                  "AMCL alpha_slow 0.001 / alpha_fast 0.1":
+                      ("amcl", AmclConfig(recovery_alpha_slow=0.001, recovery_alpha_fast=0.1))}
+FRAME_S = 0.1                                              # the LiDAR's 10 Hz
+COLUMNS = ("experiment", "profile", "scene", "row", "seed_index", "seed", "param", "route", "frames", "route_m",
+           "ate_m", "rpe_m", "final_error_m", "scale_estimate", "scale_true", "scale_rel_std", "kidnap_frame",
+           "recovered_after_frames", "success", "path_m", "shortest_m", "spl", "time_s")
+INT_COLUMNS = {"seed_index", "seed", "route", "frames", "kidnap_frame", "recovered_after_frames"}
+TEXT_COLUMNS = {"experiment", "profile", "scene", "row"}
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One independent episode: a method (a table's row) on one scene's recording or routes, one seed."""
+
+    experiment: str
+    profile: str
+    scene: str
+    row: str
+    seed_index: int
+    seed: int
+    param: float | None = None      # scale experiment: the s handed to AMCL
+
+    def label(self) -> str:
+        extra = "" if self.param is None else f" s={self.param:g}"
+        return f"{self.experiment} {self.scene} {self.row}{extra} seed {self.seed_index}"
+
+
+def episode_seeds(n: int, root: int = 0) -> list[int]:
+    """The seeds of seed indices ``0 .. n-1``: ``SeedSequence(root).spawn(n)``, one 32-bit word each."""
+    if n < 1:
+        raise FpreproError(f"the number of seeds must be at least 1, got {n}")
+    return [int(child.generate_state(1)[0]) for child in np.random.SeedSequence(root).spawn(n)]
+
+
+def experiment_scenes(experiment: str, profile: str, env: Environment, scenes=None) -> tuple[str, ...]:
+    if scenes:
+        return tuple(scenes)
+    if experiment == "table2":
+        return tuple(env.evaluation_scenes) + tuple(env.standin_scenes)
+    if experiment == "table3":
+        return PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
+    return tuple(env.evaluation_scenes)
+
+
+def make_tasks(experiment: str, profile: str = "quick", seeds: int = 1, root: int = 0, scenes=None,
+               env: Environment | None = None, rows=None) -> list[EpisodeTask]:
+    """Every episode of ``experiment`` (see the module docstring), seed-major, then scene, then row
+    (``rows``: only these rows of the table)."""
+    if experiment not in EXPERIMENTS:
+        raise FpreproError(f"unknown experiment {experiment!r}; use one of {', '.join(EXPERIMENTS)}")
+    if profile not in ("quick", "full"):
+        raise FpreproError(f"unknown profile {profile!r}; use quick or full")
+    env = env or load_environment()
+    table_rows = {"table2": [(r[0], None) for r in TABLE2_ROWS], "table3": [(r[0], None) for r in TABLE3_ROWS],
+            "scale": [("ours", None)] + [("AMCL", s) for s in SCALES_GIVEN],
+            "kidnap": [(label, None) for label in KIDNAP_METHODS]}[experiment]
+    if rows is not None:
+        unknown = set(rows) - {r for r, _ in table_rows}
+        if unknown:
+            raise FpreproError(f"no row {sorted(unknown)} in {experiment}; its rows: {[r for r, _ in table_rows]}")
+        table_rows = [(r, p) for r, p in table_rows if r in rows]
+    return [EpisodeTask(experiment, profile, sc, row, i, seed, param)
+            for i, seed in enumerate(episode_seeds(seeds, root))
+            for sc in experiment_scenes(experiment, profile, env, scenes) for row, param in table_rows]
+
+
+# ------------------------------------------------------------------------------------------ running
+
+
+@dataclass
+class SetupCache:
+    """What the episodes of one process share: the encoder, a prepared floorplan per plan, a recording and
+    its per-frame fits per (scene, profile, seed, kidnapping).
+
+    It is also where a student's stage goes in (notebook 10): ``encoder`` (a
+    :class:`~fprepro.stages.SceneEncoder`; default the shipped one), ``interpreter`` (an
+    :class:`~fprepro.floorplan.interpreter.InterpreterConfig`, e.g. with its own ``gvd``) and ``env``
+    (e.g. another ``[navigation] floorplan_weight``).  :meth:`signature` names what was swapped, so
+    results of a swapped kit are never mistaken for the kit's own."""
+
+    env: Environment = field(default_factory=load_environment)
+    encoder_override: object = None
+    interpreter: InterpreterConfig | None = None
+    setups: dict = field(default_factory=dict)
+    prepared: dict = field(default_factory=dict)
+    _encoder: object = None
+
+    @property
+    def encoder(self):
+        if self._encoder is None:
+            self._encoder = self.encoder_override if self.encoder_override is not None else load_encoder()
+        return self._encoder
+
+    def signature(self) -> str:
+        """Empty for the kit's own stages and environment, else a short hash of what differs."""
+        swapped = {"encoder": None if self.encoder_override is None else type(self.encoder_override).__qualname__,
+                   "interpreter": None if self.interpreter is None else repr(self.interpreter),
+                   "env": None if self.env == load_environment() else repr(self.env)}
+        return "" if not any(swapped.values()) else config_hash(swapped)[:8]
+
+    def interpretation(self, plan):
+        return interpret(plan, self.interpreter) if self.interpreter is not None else interpret(plan)
+
+    def setup(self, scene: str, profile: str, seed: int, kidnap_at_s: float | None = None) -> SceneSetup:
+        key = (scene, profile, seed, kidnap_at_s)
+        if key not in self.setups:
+            spec = scene_route(scene, profile, seed, self.env, kidnap_at_s=kidnap_at_s)
+            if spec.source not in self.prepared:
+                plan = open_floorplan(spec.source, base=REPO)
+                self.prepared[spec.source] = PreparedFloorplan.build(plan, self.encoder,
+                                                                     interpretation=self.interpretation(plan))
+            prepared = self.prepared[spec.source]
+            self.setups[key] = SceneSetup(record_route(spec, self.env), prepared.plan, prepared)
+        return self.setups[key]
+
+
+def _localization_row(task: EpisodeTask, cache: SetupCache) -> dict:
+    setup = cache.setup(*_setup_key(task))
+    if task.experiment == "table2":
+        _, method, s, variant, _ = next(r for r in TABLE2_ROWS if r[0] == task.row)
+        ep = run_method(setup, method, s, cache.encoder, task.seed, variant=variant or "kit")
+    elif task.experiment == "scale":
+        ep = run_method(setup, "ours" if task.row == "ours" else "amcl", task.param, cache.encoder, task.seed)
+    else:
+        method, amcl = KIDNAP_METHODS[task.row]
+        ep = run_method(setup, method, 1.0, cache.encoder, task.seed, amcl=amcl)
+    return ep.summary()
+
+
+def run_task(task: EpisodeTask, cache: SetupCache | None = None) -> tuple[list[dict], list[RouteResult] | None]:
+    """One episode: its tidy rows (see :data:`COLUMNS`) and, for navigation, the routes' results."""
+    cache = cache or SetupCache()
+    base = {"experiment": task.experiment, "profile": task.profile, "scene": task.scene, "row": task.row,
+            "seed_index": task.seed_index, "seed": task.seed, "param": task.param}
+    if task.experiment != "table3":
+        return [_tidy({**base, **_localization_row(task, cache)})], None
+    _, method, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
+    results = run_episodes(task.scene, method, scene_routes(task.scene, task.profile, cache.env), task.seed,
+                           cache.env, pose=pose, interpreter=cache.interpreter, encoder=cache.encoder_override)
+    return [_tidy({**base, "route": i, **r.summary()}) for i, r in enumerate(results)], results
+
+
+def _tidy(row: dict) -> dict:
+    return {c: row.get(c) for c in COLUMNS}
+
+
+def run_serial(tasks: list[EpisodeTask], progress=None, cache: SetupCache | None = None,
+               keep: dict | None = None) -> list[dict]:
+    """Every task in this process, in order (``keep``, optional: receives each navigation task's route
+    results under the task)."""
+    cache = cache or SetupCache()
+    rows = []
+    for task in _progress(tasks, progress):
+        task_rows, payload = run_task(task, cache)
+        rows += task_rows
+        if callable(progress):
+            progress(_done_line(task, task_rows))
+        if keep is not None and payload is not None:
+            keep[task] = payload
+    return rows
+
+
+def _done_line(task: EpisodeTask, rows: list[dict]) -> str:
+    if task.experiment == "table3":
+        m = _nav_metrics(rows)
+        return f"{task.label()}: SR {m['sr']:.2f} SPL {m['spl']:.2f} SPL_first {m['spl_first']:.2f}"
+    return f"{task.label()}: ATE {rows[0]['ate_m']:.3f} m, RPE {rows[0]['rpe_m']:.4f} m ({rows[0]['frames']} frames)"
+
+
+def _progress(items, progress):
+    if progress is True:
+        from tqdm.auto import tqdm    # only for a progress bar
+        return tqdm(items, desc="episodes", unit="episode")
+    return items
+
+
+def _worker_cache() -> SetupCache:
+    """This Dask worker process's :class:`SetupCache` (made on its first task)."""
+    from distributed import get_worker     # only inside a Dask worker
+    worker = get_worker()
+    if not hasattr(worker, "fprepro_cache"):
+        worker.fprepro_cache = SetupCache()
+    return worker.fprepro_cache
+
+
+def _setup_key(task: EpisodeTask) -> tuple:
+    return task.scene, task.profile, task.seed, KIDNAP_AT_S if task.experiment == "kidnap" else None
+
+
+def _worker_prepared(source: str) -> PreparedFloorplan:
+    """A plan's prepared floorplan (FTG, node embeddings, SIFT features) as a Dask task of its own, built
+    once for every seed and kidnapping of its scene."""
+    cache = _worker_cache()
+    plan = open_floorplan(source, base=REPO)
+    return cache.prepared.setdefault(source, PreparedFloorplan.build(plan, cache.encoder,
+                                                                     interpretation=cache.interpretation(plan)))
+
+
+def _worker_setup(key: tuple, prepared: PreparedFloorplan) -> SceneSetup:
+    """A localization scene's recording and per-frame fits as a Dask task of its own: the episodes that
+    replay it depend on it, so the scheduler runs them where it already is."""
+    cache = _worker_cache()
+    cache.prepared.setdefault(_source(key, cache), prepared)
+    setup = cache.setup(*key)
+    setup.hypotheses(cache.encoder)
+    return setup
+
+
+def _source(key: tuple, cache: SetupCache) -> str:
+    return cache.env.scene(key[0]).source
+
+
+def _worker_task(task: EpisodeTask, setup: SceneSetup | None = None):
+    """A task on a Dask worker, with that worker process's :class:`SetupCache`."""
+    cache = _worker_cache()
+    if setup is not None:
+        cache.setups.setdefault(_setup_key(task), setup)
+    return run_task(task, cache)
+
+
+@contextmanager
+def one_blas_thread():
+    """Start worker processes with one BLAS / OpenMP / torch thread each (restored afterwards)."""
+    names = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+    old = {n: os.environ.get(n) for n in names}
+    os.environ.update({n: "1" for n in names})
+    try:
+        yield
+    finally:
+        for n, v in old.items():
+            if v is None:
+                os.environ.pop(n, None)
+            else:
+                os.environ[n] = v
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, workers: int = 2):
+    """A ``distributed.Client``: on the cluster at ``scheduler`` (``tcp://host:8786``) or on a
+    ``LocalCluster`` of ``workers`` processes, one thread and one BLAS thread each."""
+    import logging
+    from distributed import Client, LocalCluster      # only for a distributed run
+    if scheduler:
+        with Client(scheduler) as client:
+            yield client
+        return
+    if workers < 1:
+        raise FpreproError(f"--workers must be at least 1, got {workers}")
+    with one_blas_thread():
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.CRITICAL)
+    with cluster, Client(cluster) as client:
+        yield client
+
+
+def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: int = 2, progress=None,
+             keep: dict | None = None) -> list[dict]:
+    """Every task as its own Dask task; rows come back in the tasks' order, whatever order they finish in."""
+    from distributed import as_completed      # only for a distributed run
+    with dask_client(scheduler, workers) as client:
+        env = load_environment()
+        keys = list(dict.fromkeys(_setup_key(t) for t in tasks if t.experiment != "table3"))
+        prepared = {src: client.submit(_worker_prepared, src, key=f"fprepro-prepared-{src}", pure=False)
+                    for src in dict.fromkeys(env.scene(k[0]).source for k in keys)}
+        setups = {key: client.submit(_worker_setup, key, prepared[env.scene(key[0]).source],
+                                     key=f"fprepro-setup-{'-'.join(map(str, key))}", pure=False) for key in keys}
+        futures = {client.submit(_worker_task, t, setups.get(_setup_key(t)), key=f"fprepro-{i}-{t.label()}",
+                                 pure=False): i for i, t in enumerate(tasks)}
+        done: dict[int, tuple] = {}
+        for fut in _progress(as_completed(futures), progress):
+            done[futures[fut]] = fut.result()
+            if callable(progress):
+                progress(f"{len(done)}/{len(tasks)} " + _done_line(tasks[futures[fut]], done[futures[fut]][0]))
+    rows = []
+    for i, task in enumerate(tasks):
+        task_rows, payload = done[i]
+        rows += task_rows
+        if keep is not None and payload is not None:
+            keep[task] = payload
+    return rows
+
+
+def run_tasks(tasks: list[EpisodeTask], workers: int = 1, scheduler: str | None = None, progress=None,
+              cache: SetupCache | None = None, keep: dict | None = None) -> list[dict]:
+    """Serial with one worker and no scheduler, else on Dask."""
+    if scheduler or workers > 1:
+        return run_dask(tasks, scheduler, workers, progress, keep)
+    return run_serial(tasks, progress, cache, keep)
+
+
+# ------------------------------------------------------------------------------------------ tidy CSV
+
+
+def write_csv(rows: list[dict], path) -> Path:
+    """The tidy rows as CSV (floats written exactly: ``repr``); written whole, then moved into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({c: "" if r[c] is None else repr(r[c]) if isinstance(r[c], float) else r[c] for c in COLUMNS})
+    tmp.replace(path)
+    return path
+
+
+def read_csv(path) -> list[dict]:
+    def value(col, text):
+        if text == "":
+            return None
+        if col in TEXT_COLUMNS:
+            return text
+        if col == "success":
+            return text == "True"
+        return int(text) if col in INT_COLUMNS else float(text)
+    with open(path, newline="") as f:
+        return [{c: value(c, r[c]) for c in COLUMNS} for r in csv.DictReader(f)]
+
+
+# ------------------------------------------------------------------------------------------ tables
+
+
+def _mean_std(values) -> tuple[float, float]:
+    v = np.asarray(values, float)
+    return float(np.mean(v)), float(np.std(v))
+
+
+def _cells(rows: list[dict], experiment: str) -> dict:
+    """Rows of ``experiment`` grouped by (row, scene) and ordered by seed index (and route)."""
+    cells: dict = {}
+    for r in sorted((r for r in rows if r["experiment"] == experiment),
+                    key=lambda r: (r["seed_index"], r["route"] if r["route"] is not None else -1)):
+        cells.setdefault((r["row"], r["scene"]), []).append(r)
+    return cells
+
+
+def table2_from_rows(rows: list[dict], env: Environment | None = None) -> dict:
+    """Table II from tidy rows: per row and scene ATE and RPE (mean and std over seeds), the average over
+    the evaluation scenes and over the stand-ins, and ours' final scale estimates."""
+    env = env or load_environment()
+    cells = _cells(rows, "table2")
+    scenes = list(dict.fromkeys(r["scene"] for r in rows if r["experiment"] == "table2"))
+    evaluation = [sc for sc in scenes if sc not in env.standin_scenes]
+    standin = [sc for sc in scenes if sc in env.standin_scenes]
+    seeds = len({r["seed_index"] for r in rows if r["experiment"] == "table2"})
+    table = {"profile": rows[0]["profile"], "seeds": seeds, "scenes": evaluation, "standins": standin, "rows": {},
+             "note": "ATE: RMSE of position error, no alignment; RPE: translation RMSE over one frame (0.1 s), "
+                     "evo's definition; metres"}
+    for row in [r[0] for r in TABLE2_ROWS if (r[0], scenes[0]) in cells]:
+        r = {}
+        for sc in scenes:
+            c = cells[row, sc]
+            (ate, ate_std), (rpe, rpe_std) = _mean_std([x["ate_m"] for x in c]), _mean_std([x["rpe_m"] for x in c])
+            r[sc] = {"ate_m": ate, "rpe_m": rpe, "ate_std": ate_std, "rpe_std": rpe_std,
+                     "frames": c[0]["frames"], "route_m": c[0]["route_m"]}
+        for key, group in (("average", evaluation), ("standin_average", standin)):
+            if group:
+                r[key] = {k: float(np.mean([r[sc][k] for sc in group])) for k in ("ate_m", "rpe_m")}
+        table["rows"][row] = r
+    kit = next(r[0] for r in TABLE2_ROWS if r[1] == "ours" and r[3] == "kit")
+    table["scale_end"] = {sc: {"estimate": [x["scale_estimate"] for x in cells.get((kit, sc), [])],
+                               "true": env.scene(sc).true_meters_per_pixel} for sc in scenes}
+    return table
+
+
+def _nav_metrics(routes: list[dict]) -> dict:
+    return {"sr": float(np.mean([r["success"] for r in routes])), "spl": float(np.mean([r["spl"] for r in routes])),
+            "spl_first": float(routes[0]["spl"])}
+
+
+def table3_from_rows(rows: list[dict]) -> dict:
+    """Table III from tidy rows (one per route): per method and scene SR / SPL / SPL_first, mean and std
+    over seeds, and the average over scenes (its std over the per-seed averages)."""
+    cells = _cells(rows, "table3")
+    scenes = list(dict.fromkeys(r["scene"] for r in rows if r["experiment"] == "table3"))
+    seed_ids = sorted({r["seed_index"] for r in rows if r["experiment"] == "table3"})
+    keys = ("sr", "spl", "spl_first")
+    table = {"profile": rows[0]["profile"], "seeds": len(seed_ids), "scenes": scenes,
+             "pose": {row: pose for row, _, pose in TABLE3_ROWS}, "rows": {},
+             "note": "pose source: ground-truth odometry, as in the paper (the robot is handed its true pose and "
+                     "scale), except 'Ours, estimated pose': noisy odometry and the robot's own localization and "
+                     "scale estimate (beyond the paper)"}
+    for row in [r[0] for r in TABLE3_ROWS if (r[0], scenes[0]) in cells]:
+        r, per_seed = {}, {}
+        for sc in scenes:
+            by_seed = [[x for x in cells[row, sc] if x["seed_index"] == i] for i in seed_ids]
+            m = [_nav_metrics(routes) for routes in by_seed]
+            per_seed[sc] = m
+            r[sc] = {k: float(np.mean([x[k] for x in m])) for k in keys}
+            r[sc].update({f"{k}_std": float(np.std([x[k] for x in m])) for k in keys})
+            r[sc]["routes"] = [{k: x[k] for k in ("success", "path_m", "shortest_m", "spl", "time_s")}
+                               for x in by_seed[0]]
+        r["average"] = {k: float(np.mean([r[sc][k] for sc in scenes])) for k in keys}
+        r["average"].update({f"{k}_std": float(np.std([np.mean([per_seed[sc][i][k] for sc in scenes])
+                                                       for i in range(len(seed_ids))])) for k in keys})
+        table["rows"][row] = r
+    return table
+
+
+def scale_from_rows(rows: list[dict]) -> dict:
+    """ATE against the scale handed to AMCL: per scene and s, mean and std over seeds; ours (never told s)
+    once per scene."""
+    cells = _cells(rows, "scale")
+    scenes = list(dict.fromkeys(r["scene"] for r in rows if r["experiment"] == "scale"))
+    out = {"profile": rows[0]["profile"], "seeds": len({r["seed_index"] for r in rows if r["experiment"] == "scale"}),
+           "scales": list(SCALES_GIVEN), "scenes": scenes, "amcl": {}, "ours": {}}
+    for sc in scenes:
+        amcl = cells["AMCL", sc]
+        out["amcl"][sc] = {repr(s): dict(zip(("ate_m", "ate_std"), _mean_std([x["ate_m"] for x in amcl
+                                                                             if x["param"] == s])))
+                           for s in SCALES_GIVEN}
+        out["ours"][sc] = dict(zip(("ate_m", "ate_std"), _mean_std([x["ate_m"] for x in cells["ours", sc]])))
+    return out
+
+
+def kidnap_from_rows(rows: list[dict]) -> dict:
+    """Kidnapping recovery time per method (seconds after the teleport until the error stays below 0.5 m):
+    over scenes and seeds, the episodes that recovered and the mean and std of their recovery time."""
+    kid = [r for r in rows if r["experiment"] == "kidnap"]
+    out = {"profile": kid[0]["profile"], "seeds": len({r["seed_index"] for r in kid}),
+           "scenes": list(dict.fromkeys(r["scene"] for r in kid)), "kidnap_at_s": KIDNAP_AT_S, "methods": {}}
+    for label in KIDNAP_METHODS:
+        eps = [r for r in kid if r["row"] == label]
+        t = [r["recovered_after_frames"] * FRAME_S for r in eps if r["recovered_after_frames"] is not None]
+        out["methods"][label] = {"episodes": len(eps), "recovered": len(t),
+                                 "recovery_s": float(np.mean(t)) if t else None,
+                                 "recovery_std_s": float(np.std(t)) if t else None}
+    return out
+
+
+def table_from_rows(experiment: str, rows: list[dict]) -> dict:
+    if not rows:
+        raise FpreproError(f"no episodes of experiment {experiment}")
+    return {"table2": table2_from_rows, "table3": table3_from_rows, "scale": scale_from_rows,
+            "kidnap": kidnap_from_rows}[experiment](rows)
+
+
+def result_paths(experiment: str, profile: str, seeds: int, root: int = 0, tag: str = "") -> tuple[Path, Path]:
+    """Where an experiment's tidy CSV and its table JSON go: ``results/sweeps/`` (``tag``: what sets a
+    partial or swapped run apart, :meth:`SetupCache.signature` and the rows)."""
+    stem = f"{experiment}_{profile}_seeds{seeds}_root{root}" + (f"_{tag}" if tag else "")
+    d = results_dir("sweeps")
+    return d / f"{stem}.csv", d / f"{stem}.json"
+
+
+def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root: int = 0, scenes=None,
+                   workers: int = 1, scheduler: str | None = None, progress=None, cache: SetupCache | None = None,
+                   keep: dict | None = None, reuse: bool = False, out: Path | str | None = None,
+                   rows=None) -> tuple[dict, list[dict]]:
+    """``experiment``'s table and its tidy rows (serial with ``workers=1``, else on Dask).
+
+    The rows are written to ``out`` (default :func:`result_paths`), with the kit's version
+    (:func:`fprepro.paths.kit_version`) beside them; ``reuse`` loads them instead of running when that
+    file is there from the same version of the kit and the same tasks (``keep`` needs the episodes
+    themselves, so it always runs).  ``rows``: only these rows of the table."""
+    swapped = cache.signature() if cache is not None else ""
+    if swapped and (workers > 1 or scheduler):
+        raise FpreproError("a swapped stage (SetupCache with its own encoder, interpreter or environment) runs "
+                           "in this process only; use workers=1")
+    tasks = make_tasks(experiment, profile, seeds, root, scenes, cache.env if cache is not None else None, rows)
+    tag = "-".join(filter(None, [swapped, config_hash(sorted(rows))[:6] if rows is not None else ""]))
+    csv_path = Path(out) if out else result_paths(experiment, profile, seeds, root, tag)[0]
+    stamp = csv_path.with_name(csv_path.name + ".version")
+    version = config_hash({"kit": kit_version(), "swapped": swapped, "tasks": [t.label() for t in tasks],
+                           "seeds": [t.seed for t in tasks]})
+    if reuse and keep is None and csv_path.exists() and stamp.exists() and stamp.read_text() == version:
+        tidy = read_csv(csv_path)
+    else:
+        tidy = run_tasks(tasks, workers, scheduler, progress, cache, keep)
+        write_csv(tidy, csv_path)
+        stamp.write_text(version)
+    table = table_from_rows(experiment, tidy)
+    table["root_seed"] = root
+    return table, tidy
+
+
+def default_workers(seeds: int) -> int:
+    """One process for one seed, else up to two (the kit's 2-core machine; more with ``--workers``)."""
+    return 1 if seeds == 1 else max(1, min(2, os.cpu_count() or 1))
+
+
+def table2(profile: str = "quick", seeds: int = 1, scenes=None, progress=print, standins: bool = True,
+           cache: SetupCache | None = None, workers: int | None = None, scheduler: str | None = None,
+           root: int = 0, reuse: bool = False, rows=None) -> dict:
+    """Paper Table II (:func:`table2_from_rows`): every row on the evaluation scenes (``scenes``) and, with
+    ``standins``, the office stand-ins."""
+    env = load_environment()
+    if scenes is None:
+        scenes = tuple(env.evaluation_scenes) + (tuple(env.standin_scenes) if standins else ())
+    table, _ = run_experiment("table2", profile, seeds, root, scenes, default_workers(seeds) if workers is None
+                              else workers, scheduler, progress, cache, reuse=reuse, rows=rows)
+    return table
+
+
+def table3(profile: str = "quick", seeds: int = 1, progress=print, episodes: dict | None = None,
+           workers: int | None = None, scheduler: str | None = None, root: int = 0, reuse: bool = False,
+           cache: SetupCache | None = None, scenes=None, rows=None) -> dict:
+    """Paper Table III (:func:`table3_from_rows`).  ``episodes`` (optional, a dict) receives every run's
+    :class:`RouteResult` list under ``(row, scene, seed index)``, trajectories included, for figures."""
+    keep = {} if episodes is not None else None
+    table, _ = run_experiment("table3", profile, seeds, root, scenes, default_workers(seeds) if workers is None
+                              else workers, scheduler, progress, cache, keep=keep, reuse=reuse, rows=rows)
+    if episodes is not None:
+        episodes.update({(t.row, t.scene, t.seed_index): results for t, results in keep.items()})
+    return table
+
+
+def write_figure(experiment: str, table: dict) -> Path | None:
+    """The figure of a beyond-the-paper sweep (``scale``, ``kidnap``) under ``results/figures/``."""
+    from fprepro.eval import figures   # matplotlib: only when a figure is drawn
+    draw = {"scale": figures.draw_scale_sweep, "kidnap": figures.draw_kidnap_recovery}.get(experiment)
+    if draw is None:
+        return None
+    path = results_dir("figures") / f"sweep_{experiment}_{table['profile']}.png"
+    draw(table).savefig(path, dpi=110)
+    return path

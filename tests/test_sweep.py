@@ -1,0 +1,93 @@
+"""Sweeps (fprepro.eval.sweep): a Dask run gives the serial run's table; the same seed, the same bytes."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fprepro.errors import FpreproError
+from fprepro.eval import sweep
+from fprepro.paths import REPO
+
+SCENE = ("hm3d_1",)
+
+
+def _bytes(table: dict) -> bytes:
+    return json.dumps(table, sort_keys=True).encode()
+
+
+def test_episode_seeds_come_from_seed_sequence_spawn():
+    seeds = sweep.episode_seeds(3, root=7)
+    want = [int(c.generate_state(1)[0]) for c in np.random.SeedSequence(7).spawn(3)]
+    assert seeds == want and len(set(seeds)) == 3
+    assert sweep.episode_seeds(2, root=7) == seeds[:2], "adding seeds keeps the earlier ones"
+    with pytest.raises(FpreproError, match="at least 1"):
+        sweep.episode_seeds(0)
+
+
+def test_tasks_are_one_per_episode():
+    tasks = sweep.make_tasks("scale", "quick", seeds=2, scenes=SCENE)
+    assert len(tasks) == 2 * (1 + len(sweep.SCALES_GIVEN))
+    assert {t.param for t in tasks if t.row == "AMCL"} == set(sweep.SCALES_GIVEN)
+    assert len({t.label() for t in tasks}) == len(tasks)
+    with pytest.raises(FpreproError, match="unknown experiment"):
+        sweep.make_tasks("table4")
+    with pytest.raises(FpreproError, match="no row"):
+        sweep.make_tasks("table3", rows=["Ours (F + W Node)", "RRT*"])
+
+
+def test_tidy_csv_round_trips_exactly(tmp_path):
+    rows = [sweep._tidy({"experiment": "table3", "profile": "quick", "scene": "hm3d_1", "row": "SLAM",
+                         "seed_index": 0, "seed": 123, "route": 1, "success": True, "spl": 0.1 + 0.2,
+                         "path_m": 5.0, "shortest_m": 4.7, "time_s": 12.5})]
+    back = sweep.read_csv(sweep.write_csv(rows, tmp_path / "t.csv"))
+    assert back == rows and back[0]["spl"] == 0.1 + 0.2 and back[0]["param"] is None
+
+
+def test_sweep_on_dask_equals_the_serial_run(tmp_path):
+    """Table II on one scene, two seeds: serially, then on a 2-worker LocalCluster, then from the CSV."""
+    serial, rows = sweep.run_experiment("table2", "quick", 2, 0, SCENE, workers=1, out=tmp_path / "serial.csv")
+    dask, dask_rows = sweep.run_experiment("table2", "quick", 2, 0, SCENE, workers=2, out=tmp_path / "dask.csv")
+    assert dask_rows == rows
+    from_csv = sweep.table_from_rows("table2", sweep.read_csv(tmp_path / "dask.csv")) | {"root_seed": 0}
+    assert _bytes(dask) == _bytes(serial) == _bytes(from_csv)
+    assert serial["seeds"] == 2 and all(v["hm3d_1"]["ate_std"] > 0 for v in serial["rows"].values())
+
+
+def test_the_same_seed_gives_byte_identical_table_json(tmp_path):
+    """A table run twice from scratch (no reuse), one scene of Table II in the quick profile."""
+    a, _ = sweep.run_experiment("table2", "quick", 1, 3, SCENE, out=tmp_path / "a.csv")
+    b, _ = sweep.run_experiment("table2", "quick", 1, 3, SCENE, out=tmp_path / "b.csv")
+    assert _bytes(a) == _bytes(b)
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_reuse_needs_the_same_kit_and_tasks(tmp_path):
+    out = tmp_path / "k.csv"
+    first, _ = sweep.run_experiment("kidnap", "quick", 1, 0, SCENE, out=out)
+    stamp, mtime = out.with_name(out.name + ".version"), out.stat().st_mtime_ns
+    again, _ = sweep.run_experiment("kidnap", "quick", 1, 0, SCENE, out=out, reuse=True)
+    assert _bytes(again) == _bytes(first) and out.stat().st_mtime_ns == mtime, "reused, not rerun"
+    stamp.write_text("another version of the kit")
+    sweep.run_experiment("kidnap", "quick", 1, 0, SCENE, out=out, reuse=True)
+    assert out.stat().st_mtime_ns != mtime, "a CSV from another version of the kit is never reused"
+
+
+def test_swapped_stage_is_never_mistaken_for_the_kit():
+    class Flat:
+        dim = 4
+
+        def embed_scans(self, scans):
+            return np.full((len(scans), 4), 0.5, np.float32)
+    assert sweep.SetupCache().signature() == ""
+    assert sweep.SetupCache(encoder_override=Flat()).signature() != ""
+    with pytest.raises(FpreproError, match="workers=1"):
+        sweep.run_experiment("table2", "quick", 1, 0, SCENE, workers=2, cache=sweep.SetupCache(encoder_override=Flat()))
+
+
+def test_sweep_command_line_rejects_bad_arguments_in_one_line():
+    for args, msg in ((["--seeds", "0"], "--seeds"), (["--workers", "0"], "--workers"), (["--out", "x.txt"], ".csv")):
+        p = subprocess.run([sys.executable, "-m", "fprepro", "sweep", "--experiment", "scale", *args],
+                           capture_output=True, text=True, cwd=REPO)
+        assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
