@@ -27,11 +27,12 @@ from scipy import ndimage
 from fprepro.errors import FpreproError
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.io import Floorplan
-from fprepro.floorplan.sources import open_floorplan
+from fprepro.floorplan import cleanup
+from fprepro.floorplan.sources import RAW, open_floorplan
 from fprepro.geometry import Pose2D, pixels_to_meters
 from fprepro.perception import boundary as boundary_module
 from fprepro.perception.boundary import outer_boundary, raw_slice
-from fprepro.paths import REPO, cache_dir, code_version, config_hash
+from fprepro.paths import REPO, cache_dir, code_version, config_hash, file_sha256
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
 from fprepro.sim import driver, lidar, robot, simulation, world
@@ -42,7 +43,7 @@ from fprepro.sim.world import configuration_space
 
 DRIVER_LOOKAHEAD_M = 0.35      # the scripted driver's pure-pursuit lookahead (corners of 1 m doors)
 KIDNAP_MIN_M = 4.0             # a kidnapping moves the robot at least this far (straight line)
-RECORDING_SOURCES = (boundary_module, driver, lidar, robot, simulation, world)
+RECORDING_SOURCES = (boundary_module, driver, lidar, robot, simulation, world, cleanup)
 
 
 @dataclass(frozen=True)
@@ -109,8 +110,15 @@ class Recording:
         return float(np.hypot(*np.diff(self.truth.poses_m[:, :2], axis=0).T).sum())
 
 
+def _source_digest(source: str) -> str | None:
+    """The SHA-256 of a user's image file (so an edited plan is never replayed from a stale recording)."""
+    path = Path(source[len(RAW):] if source.startswith(RAW) else source)
+    return file_sha256(path) if path.is_file() else None
+
+
 def recording_key(spec: RouteSpec, env: Environment) -> str:
-    return config_hash({"kind": "recording-v1", "spec": asdict(spec), "robot": asdict(env.robot),
+    return config_hash({"kind": "recording-v1", "spec": asdict(spec), "file": _source_digest(spec.source),
+                        "robot": asdict(env.robot),
                         "lidar": asdict(env.lidar), "odometry": asdict(env.odometry),
                         "perception": asdict(env.perception),
                         "code": code_version(*RECORDING_SOURCES, record_route, route_start, route_follower, drive_path,
