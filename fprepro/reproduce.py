@@ -94,6 +94,7 @@ def run_reproduce(args) -> int:
               f"({(time.perf_counter() - start) / 60:.1f} min so far) -> {out / book.name}", flush=True)
     from fprepro.eval.report import export_notebooks, write_index   # nbconvert: loaded only for this command
     export_notebooks(out)
-    index = write_index(args.profile, timings=timings)
+    earlier = {Path(name).stem: v["seconds"] for name, v in stamps.items() if v.get("profile") == args.profile}
+    index = write_index(args.profile, timings={**earlier, **timings})   # every notebook's last run of the profile
     print(f"{len(books)} notebooks executed; figures in {results_dir('figures')}; the page: {index}")
     return 0

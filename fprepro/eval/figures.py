@@ -17,6 +17,16 @@ STYLES = {"AMCL (s=1.0)": ("tab:blue", "-"), "AMCL (s=0.5)": ("tab:orange", "-")
           "AMCL (s=1.0), clutter-free laser [diagnostic]": ("tab:cyan", ":")}
 
 
+def _over_time(fig, ax, ylabel: str, title: str):
+    """Finish a figure of something over a route's time: labels, title, legend."""
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def truth_px(ep: Episode) -> np.ndarray:
     return ep.rec.truth.poses_m[:, :2] / ep.rec.truth.meters_per_pixel
 
@@ -84,12 +94,7 @@ def draw_errors(episodes: dict[str, Episode], tolerance_m: float = 0.5, mark_fra
     if mark_frame is not None:
         first = next(iter(episodes.values()))
         ax.axvline(first.rec.robot.stamps[mark_frame], color="tab:red", lw=1, label="kidnapped")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("position error (m)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return _over_time(fig, ax, "position error (m)", title)
 
 
 def draw_scale_sweep(table: dict):
@@ -154,9 +159,4 @@ def draw_scale_uncertainty(ep: Episode, title: str = ""):
     if settled.any():
         span = max(1.0, 1.5 * float(np.max(np.abs(err[settled]) + rel[settled])))
         ax.set_ylim(-span, span)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("scale error (%)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return _over_time(fig, ax, "scale error (%)", title)
