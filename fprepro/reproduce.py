@@ -79,7 +79,6 @@ def run_reproduce(args) -> int:
         key = stage_key(book, args.profile, kit)
         done = stamps.get(book.name, {})
         if not args.force and done.get("key") == key and (out / book.name).exists():
-            timings[book.stem] = done["seconds"]
             print(f"[{n}/{len(books)}] {book.name}: done before from the same notebook, profile and kit "
                   f"({done['seconds']:.0f} s then); skipped -> {out / book.name}", flush=True)
             continue
@@ -96,5 +95,7 @@ def run_reproduce(args) -> int:
     export_notebooks(out)
     earlier = {Path(name).stem: v["seconds"] for name, v in stamps.items() if v.get("profile") == args.profile}
     index = write_index(args.profile, timings={**earlier, **timings})   # every notebook's last run of the profile
-    print(f"{len(books)} notebooks executed; figures in {results_dir('figures')}; the page: {index}")
+    ran = sum(b.stem in timings for b in books)
+    print(f"{ran} notebook(s) executed, {len(books) - ran} skipped as done before; figures in "
+          f"{results_dir('figures')}; the page: {index}")
     return 0
