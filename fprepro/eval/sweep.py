@@ -149,15 +149,18 @@ class SetupCache:
     def interpretation(self, plan):
         return interpret(plan, self.interpreter) if self.interpreter is not None else interpret(plan)
 
+    def prepared_floorplan(self, source: str) -> PreparedFloorplan:
+        """A plan's prepared floorplan (FTG, node embeddings, SIFT features), built once per source."""
+        if source not in self.prepared:
+            plan = open_floorplan(source, base=REPO)
+            self.prepared[source] = PreparedFloorplan.build(plan, self.encoder, interpretation=self.interpretation(plan))
+        return self.prepared[source]
+
     def setup(self, scene: str, profile: str, seed: int, kidnap_at_s: float | None = None) -> SceneSetup:
         key = (scene, profile, seed, kidnap_at_s)
         if key not in self.setups:
             spec = scene_route(scene, profile, seed, self.env, kidnap_at_s=kidnap_at_s)
-            if spec.source not in self.prepared:
-                plan = open_floorplan(spec.source, base=REPO)
-                self.prepared[spec.source] = PreparedFloorplan.build(plan, self.encoder,
-                                                                     interpretation=self.interpretation(plan))
-            prepared = self.prepared[spec.source]
+            prepared = self.prepared_floorplan(spec.source)
             self.setups[key] = SceneSetup(record_route(spec, self.env), prepared.plan, prepared)
         return self.setups[key]
 
@@ -238,10 +241,7 @@ def _setup_key(task: EpisodeTask) -> tuple:
 def _worker_prepared(source: str) -> PreparedFloorplan:
     """A plan's prepared floorplan (FTG, node embeddings, SIFT features) as a Dask task of its own, built
     once for every seed and kidnapping of its scene."""
-    cache = _worker_cache()
-    plan = open_floorplan(source, base=REPO)
-    return cache.prepared.setdefault(source, PreparedFloorplan.build(plan, cache.encoder,
-                                                                     interpretation=cache.interpretation(plan)))
+    return _worker_cache().prepared_floorplan(source)
 
 
 def _worker_setup(key: tuple, prepared: PreparedFloorplan) -> SceneSetup:
