@@ -125,7 +125,7 @@ def room_with_table_and_shelf(table_height=0.8):
 def test_outer_boundary_sees_over_a_low_table_but_not_past_a_tall_shelf():
     env = load_environment()
     with room_with_table_and_shelf() as world:
-        cloud = Lidar(env.lidar).scan(world.client, Pose2D(4.0, 3.0, 0.0), env.robot.sensor_height, noise=False)
+        cloud = Lidar(env.lidar).scan(world, Pose2D(4.0, 3.0, 0.0), env.robot.sensor_height, noise=False)
     ob = outer_boundary(cloud, 360, env.perception.boundary_min_height, env.perception.boundary_max_height)
     rs = raw_slice(cloud, 360, env.perception.slice_max_elevation_deg)
     assert isinstance(ob, Scan) and ob.unit == "m" and ob.beams == 360 and ob.hit.all()

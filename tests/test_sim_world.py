@@ -9,8 +9,9 @@ from fprepro.geometry import Pose2D
 from fprepro.geometry import compose_pose
 from fprepro.sensors import LidarSpec
 from fprepro.sim.config import OdometryNoise, floorplan_for, load_environment
-from fprepro.sim.lidar import MAX_BATCH, Lidar, cast_batch
+from fprepro.sim.lidar import BACKENDS, MAX_BATCH, Lidar, cast_batch
 from fprepro.sim.robot import Robot, sample_odometry
+from fprepro.sim.simulation import scene_simulation
 from fprepro.sim.world import ClutterPiece, build_world, configuration_space, place_clutter, wall_segments
 
 S = 0.02                       # metres per pixel of the test rooms
@@ -41,12 +42,13 @@ def test_wall_segments_merge_runs():
     assert len(seg) == 4 + 4                  # plus the image border, one face per side
 
 
-def test_lidar_box_room_matches_analytic_ranges():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_lidar_box_room_matches_analytic_ranges(backend):
     env = load_environment()
     with box_room() as world:
         lidar = Lidar(env.lidar)
         pose = Pose2D(2.3, 1.7, 0.4)
-        cloud = lidar.scan(world.client, pose, 0.55, noise=False)
+        cloud = lidar.scan(world, pose, 0.55, noise=False, backend=backend)
         assert len(cloud) == env.lidar.rays == 28_800          # a sealed room: every ray returns
         c, s = np.cos(pose.theta), np.sin(pose.theta)
         d = lidar.directions @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
@@ -68,12 +70,52 @@ def test_full_frame_gives_one_result_per_ray_in_chunks():
         assert MAX_BATCH < pb.MAX_RAY_INTERSECTION_BATCH_SIZE
 
 
+def _edge_distance(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Distance (m) of each point to the nearest triangle edge of a mesh."""
+    a = vertices[triangles].reshape(-1, 3)
+    b = vertices[np.roll(triangles, -1, axis=1)].reshape(-1, 3)
+    ab = b - a
+    t = np.clip(np.einsum("pek,ek->pe", points[:, None] - a[None], ab) / np.einsum("ek,ek->e", ab, ab), 0, 1)
+    return np.linalg.norm(points[:, None] - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
+
+
+@pytest.mark.parametrize("scene", load_environment().evaluation_scenes)
+def test_embree_and_pybullet_give_the_same_ranges(scene):
+    """Both LiDAR backends on every ray of frames at the places of the scene's route (clutter included):
+    ranges within 1 mm, hits and misses alike.  The only rays allowed to differ are the ones that pass
+    within 1 mm of a triangle's edge (a wall's corner, a table's rim), where pybullet's ray test counts
+    a hit just outside the triangle (Bullet's edge tolerance, 1e-4 of the triangle's size) and Embree, exact,
+    lets the ray by."""
+    env = load_environment()
+    sc = env.scene(scene)
+    with scene_simulation(scene) as sim:
+        s, lidar = sim.world.meters_per_pixel, sim.lidar
+        length = env.lidar.max_range - env.lidar.min_range
+        rays = grazing = 0
+        for x, y in sc.route:
+            pose = Pose2D(x * s, y * s, 0.3)
+            start, _ = lidar.world_rays(pose, env.robot.sensor_height)
+            d = lidar.rotated(pose)
+            te = sim.world.caster("embree").cast(start, d, length)
+            tb = sim.world.caster("pybullet").cast(start, d, length)
+            same = (np.isinf(te) & np.isinf(tb)) | (np.abs(te - tb) <= 1e-3)
+            rays += te.size
+            if not same.all():
+                bad = np.flatnonzero(~same)
+                near = np.where(np.isfinite(tb[bad]), tb[bad], te[bad])
+                hit = start[bad] + near[:, None] * d[bad]
+                assert (_edge_distance(hit, *sim.world.mesh) < 1e-3).all(), "a ray differs away from any edge"
+                grazing += bad.size
+        assert rays == len(sc.route) * env.lidar.rays
+        assert grazing <= 1e-3 * rays
+
+
 def test_range_noise_has_the_configured_sigma():
     spec = LidarSpec(range_noise_sigma=0.03, azimuth_steps=360)
     with box_room() as world:
         lidar = Lidar(spec, np.random.default_rng(1))
-        clean = np.linalg.norm(lidar.scan(world.client, Pose2D(3, 2, 0), 0.55, noise=False).points, axis=1)
-        noisy = np.linalg.norm(lidar.scan(world.client, Pose2D(3, 2, 0), 0.55).points, axis=1)
+        clean = np.linalg.norm(lidar.scan(world, Pose2D(3, 2, 0), 0.55, noise=False).points, axis=1)
+        noisy = np.linalg.norm(lidar.scan(world, Pose2D(3, 2, 0), 0.55).points, axis=1)
         assert abs(np.std(noisy - clean) - 0.03) < 0.003
 
 

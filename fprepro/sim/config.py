@@ -216,6 +216,8 @@ def check_environment(env: Environment) -> None:
         raise FpreproError(f"robot.toml: inconsistent robot {r}")
     if l.rings < 1 or l.azimuth_steps < 8 or l.max_range <= l.min_range or l.range_noise_sigma < 0:
         raise FpreproError(f"robot.toml: inconsistent lidar {l}")
+    if l.backend not in ("embree", "pybullet"):
+        raise FpreproError(f"robot.toml [lidar] backend = {l.backend!r}; use \"embree\" or \"pybullet\"")
     if not env.default_clutter.kinds:
         raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
     n = env.navigation

@@ -1,25 +1,41 @@
-"""A VLP-16-like spinning 3D LiDAR in the pybullet world (paper IV: Velodyne VLP-16).
+"""A VLP-16-like spinning 3D LiDAR in the simulated world (paper IV: Velodyne VLP-16).
 
 ``rings`` beams from ``elevation_min`` to ``elevation_max`` (16 from -15 to +15
 degrees) at ``azimuth_steps`` azimuths per turn (1800: 0.2 degrees), one full
-turn per frame.  All rays of a frame go through ``rayTestBatch`` as numpy
-arrays, in chunks below ``MAX_RAY_INTERSECTION_BATCH_SIZE`` (pybullet silently
-returns nothing for an oversized batch), and each chunk is checked to return
-one result per ray.  Rays start ``min_range`` out of the sensor (clear of the
+turn per frame.  Rays start ``min_range`` out of the sensor (clear of the
 robot's own body); misses are removed; Gaussian range noise ``sigma`` is added
-along the ray.  Points come back in the sensor frame with their ring index.
+along the ray, drawn the same way whichever backend cast the frame.  Points come
+back in the sensor frame with their ring index.
+
+Two backends answer "where does this ray stop" (``[lidar] backend`` in
+``environment/robot.toml``); pybullet keeps the world, its bodies and the robot's
+contact model either way:
+
+- ``embree`` (default): Intel Embree through ``embreex``, on one triangle mesh of
+  every surface of the world (walls, clutter, floor, ceiling: ``World.mesh``), built
+  once per world; all rays of a frame in one call, numpy in and out.
+- ``pybullet``: ``rayTestBatch`` on the world's bodies, the reference.  Rays go as
+  numpy arrays in chunks below ``MAX_RAY_INTERSECTION_BATCH_SIZE`` (pybullet
+  silently returns nothing for an oversized batch), each chunk checked to return
+  one result per ray.
+
+Both give the same ranges to well under a millimetre (``tests/test_sim_world.py``;
+``python -m fprepro bench sim`` times them side by side).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import pybullet as pb
 
+from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D
 from fprepro.sensors import LidarSpec, PointCloud
 
 MAX_BATCH = pb.MAX_RAY_INTERSECTION_BATCH_SIZE - 1
+BACKENDS = ("embree", "pybullet")
 
 
 def ray_directions(spec: LidarSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -49,6 +65,69 @@ def cast_batch(client, start: np.ndarray, end: np.ndarray, threads: int = 2) -> 
     return frac, body
 
 
+class RayCaster(Protocol):
+    """Where rays stop in one world."""
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float) -> np.ndarray:
+        """Distance ``(N,)`` along each unit ray ``origins + t * directions`` (N, 3) to its first hit within
+        ``length`` metres; ``inf`` for a miss."""
+
+
+class BulletCaster:
+    """pybullet's ``rayTestBatch`` on the world's triangles (the reference backend).
+
+    The rays go to a DIRECT client of their own holding one concave triangle mesh of ``World.mesh``, the
+    very triangles Embree gets: pybullet's primitive boxes (the clutter, the floor and ceiling slabs) answer
+    rays about 1.3 mm outside their faces (Bullet's convex ray cast works with a collision margin), which
+    becomes metres on a ray grazing a table top."""
+
+    def __init__(self, vertices: np.ndarray, triangles: np.ndarray, threads: int = 2):
+        from fprepro.sim.world import new_client          # world imports this module
+        self.threads = threads
+        self.client = new_client()
+        col = self.client.createCollisionShape(pb.GEOM_MESH, vertices=np.asarray(vertices, float).tolist(),
+                                               indices=np.asarray(triangles, np.int32).ravel().tolist(),
+                                               flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
+        self.client.createMultiBody(0, col)
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float) -> np.ndarray:
+        frac, body = cast_batch(self.client, origins, origins + length * directions, self.threads)
+        return np.where(body >= 0, frac * length, np.inf)
+
+    def close(self) -> None:
+        try:
+            self.client.disconnect()
+        except pb.error:
+            pass
+
+
+class EmbreeCaster:
+    """Embree (``embreex``) on one triangle mesh of the world, built once."""
+
+    def __init__(self, vertices: np.ndarray, triangles: np.ndarray):
+        from embreex import rtcore_scene        # the ray engine: only where this backend is used
+        from embreex.mesh_construction import TriangleMesh
+        self.scene = rtcore_scene.EmbreeScene(robust=True)       # watertight: no ray slips through a seam
+        self.mesh = TriangleMesh(self.scene, np.ascontiguousarray(vertices, np.float32),
+                                 np.ascontiguousarray(triangles, np.int32))
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float) -> np.ndarray:
+        limit = np.float32(length)
+        t = self.scene.run(np.ascontiguousarray(origins, np.float32), np.ascontiguousarray(directions, np.float32),
+                           dists=np.full(origins.shape[0], limit), query="DISTANCE")   # tfar, written in place
+        return np.where(t < limit, t.astype(np.float64), np.inf)       # a miss keeps its limit
+
+
+def make_caster(backend: str, world, threads: int = 2) -> RayCaster:
+    """The ray caster of ``backend`` (:data:`BACKENDS`) for a :class:`fprepro.sim.world.World` (``threads``:
+    rayTestBatch's, for the pybullet backend)."""
+    if backend == "embree":
+        return EmbreeCaster(*world.mesh)
+    if backend == "pybullet":
+        return BulletCaster(*world.mesh, threads=threads)
+    raise FpreproError(f"unknown LiDAR backend {backend!r}; robot.toml [lidar] backend is one of {', '.join(BACKENDS)}")
+
+
 @dataclass
 class Lidar:
     """A spinning LiDAR; ``scan(client, pose, height)`` casts one frame."""
@@ -66,19 +145,25 @@ class Lidar:
     def rays(self) -> int:
         return int(self.directions.shape[0])
 
+    def rotated(self, pose: Pose2D) -> np.ndarray:
+        """The ray directions ``(N, 3)`` in the world for a sensor heading ``pose.theta``."""
+        c, s = np.cos(pose.theta), np.sin(pose.theta)
+        return self.directions @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+
     def world_rays(self, pose: Pose2D, height: float) -> tuple[np.ndarray, np.ndarray]:
         """Start and end points ``(N, 3)`` in the world of every ray from a sensor at ``pose``, ``height``."""
-        c, s = np.cos(pose.theta), np.sin(pose.theta)
-        d = self.directions @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+        d = self.rotated(pose)
         o = np.array([pose.x, pose.y, height])
         return o + self.spec.min_range * d, o + self.spec.max_range * d
 
-    def scan(self, client, pose: Pose2D, height: float, noise: bool = True) -> PointCloud:
-        """One frame from a sensor at world ``pose`` (metres) and ``height`` above the floor."""
-        start, end = self.world_rays(pose, height)
-        frac, body = cast_batch(client, start, end, self.spec.threads)
-        hit = body >= 0
-        r = self.spec.min_range + frac[hit] * (self.spec.max_range - self.spec.min_range)
+    def scan(self, world, pose: Pose2D, height: float, noise: bool = True, backend: str | None = None) -> PointCloud:
+        """One frame from a sensor at world ``pose`` (metres) and ``height`` above the floor of a
+        :class:`~fprepro.sim.world.World`, cast by ``backend`` (default ``[lidar] backend``)."""
+        start, _ = self.world_rays(pose, height)
+        d = self.rotated(pose)
+        t = world.caster(backend or self.spec.backend, self.spec.threads).cast(start, d, self.spec.max_range - self.spec.min_range)
+        hit = np.isfinite(t)
+        r = self.spec.min_range + t[hit]
         if noise and self.spec.range_noise_sigma > 0:
             r = r + self.rng.normal(0.0, self.spec.range_noise_sigma, r.size)
         pts = (self.directions[hit] * r[:, None]).astype(np.float32)

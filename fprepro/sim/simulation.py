@@ -45,7 +45,7 @@ class Simulation:
 
     def observe(self, noise: bool = True) -> Observation:
         """The robot's view: a LiDAR frame at the current pose and the odometry since the last call."""
-        cloud = self.lidar.scan(self.world.client, self.robot.pose, self.env.robot.sensor_height, noise)
+        cloud = self.lidar.scan(self.world, self.robot.pose, self.env.robot.sensor_height, noise)
         return Observation(cloud, self.robot.take_odometry(), self.time)
 
     def ground_truth(self) -> GroundTruth:

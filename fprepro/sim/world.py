@@ -12,6 +12,10 @@ that only the simulator and the evaluator know (``shared/DESIGN.md``):
   ``x_w = s * x_px``, ``y_w = s * y_px`` (:mod:`fprepro.geometry`), so a wall
   face at pixel boundary ``x_px = c`` stands at ``x_w = s * c``.
 - **Floor** and an optional flat **ceiling** at ``wall_height``.
+- ``World.mesh``: every surface a LiDAR ray can stop at (the wall faces, the
+  floor and ceiling slabs, every clutter box as 12 triangles) as one triangle
+  mesh in metres, built once; the ray engine (:mod:`fprepro.sim.lidar`) casts
+  against it.
 - **Clutter** the floorplan does not show (the discrepancy the paper is about):
   seeded axis-aligned boxes of furniture kinds from ``environment/scenes.toml``,
   low ones (tables, beds, sofas; 0.4--0.9 m) that the LiDAR sees over and tall
@@ -282,6 +286,8 @@ class World:
     floor_body: int
     ceiling_body: int | None
     triangles: int
+    mesh: tuple[np.ndarray, np.ndarray] = field(repr=False, default=None)   # every surface a ray can hit
+    _casters: dict = field(repr=False, default_factory=dict)
 
     @property
     def obstacle_bodies(self) -> list[int]:
@@ -298,7 +304,17 @@ class World:
         """The floorplan's free mask minus clutter footprints (pixels), the simulator's truth."""
         return self.plan.free & ~clutter_mask(self.clutter, self.meters_per_pixel, self.plan.shape)
 
+    def caster(self, backend: str, threads: int = 2):
+        """The world's ray caster for a LiDAR ``backend`` (:mod:`fprepro.sim.lidar`), built once."""
+        if backend not in self._casters:
+            from fprepro.sim.lidar import make_caster       # lidar imports this module
+            self._casters[backend] = make_caster(backend, self, threads)
+        return self._casters[backend]
+
     def close(self) -> None:
+        for caster in self._casters.values():
+            getattr(caster, "close", lambda: None)()
+        self._casters.clear()
         try:
             self.client.disconnect()
         except pb.error:
@@ -315,6 +331,29 @@ def new_client() -> BulletClient:
     """A fresh pybullet DIRECT client, one per world (no global connection)."""
     with quiet_fds(stdout=True, stderr=False):
         return BulletClient(connection_mode=pb.DIRECT)
+
+
+BOX_CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
+BOX_TRIANGLES = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                          [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+
+
+def box_mesh(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices ``(8n, 3)`` and triangles ``(12n, 3)`` of axis-aligned boxes ``lo -> hi`` ``(n, 3)`` (metres)."""
+    lo, hi = np.atleast_2d(lo).astype(float), np.atleast_2d(hi).astype(float)
+    verts = (lo[:, None, :] + BOX_CORNERS[None] * (hi - lo)[:, None, :]).reshape(-1, 3)
+    tris = (8 * np.arange(lo.shape[0])[:, None, None] + BOX_TRIANGLES[None]).reshape(-1, 3)
+    return verts, tris.astype(np.int32)
+
+
+def merged_mesh(*parts: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """One triangle mesh (vertices ``(m, 3)``, triangles ``(k, 3)``) of several, indices renumbered."""
+    verts, tris, base = [], [], 0
+    for v, t in parts:
+        verts.append(np.asarray(v, float).reshape(-1, 3))
+        tris.append(np.asarray(t, np.int64).reshape(-1, 3) + base)
+        base += verts[-1].shape[0]
+    return np.concatenate(verts), np.concatenate(tris).astype(np.int32)
 
 
 def _box(client: BulletClient, lo, hi, rgba=None) -> int:
@@ -353,11 +392,17 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
                                       flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
     walls = client.createMultiBody(0, col, _wall_visual(client, plan.free, s, wall_height))
     w, h = plan.shape[1] * s, plan.shape[0] * s
-    floor = _box(client, (-1, -1, -FLOOR_THICKNESS), (w + 1, h + 1, 0), FLOOR_RGBA)
-    ceil = _box(client, (-1, -1, wall_height), (w + 1, h + 1, wall_height + FLOOR_THICKNESS)) if ceiling else None
+    slabs = [((-1, -1, -FLOOR_THICKNESS), (w + 1, h + 1, 0))]
+    if ceiling:
+        slabs.append(((-1, -1, wall_height), (w + 1, h + 1, wall_height + FLOOR_THICKNESS)))
+    floor = _box(client, *slabs[0], FLOOR_RGBA)
+    ceil = _box(client, *slabs[1]) if ceiling else None
+    boxes = slabs + [((p.x0, p.y0, 0), (p.x1, p.y1, p.height)) for p in pieces]
     bodies = [_box(client, (p.x0, p.y0, 0), (p.x1, p.y1, p.height), TALL_RGBA if p.tall else LOW_RGBA)
               for p in pieces]
-    return World(client, plan, s, float(wall_height), list(pieces), walls, bodies, floor, ceil, int(tris.size // 3))
+    mesh = merged_mesh((verts, tris), box_mesh(np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes])))
+    return World(client, plan, s, float(wall_height), list(pieces), walls, bodies, floor, ceil, int(tris.size // 3),
+                 mesh)
 
 
 def top_view(world: World, pixels: int = 512) -> np.ndarray:
