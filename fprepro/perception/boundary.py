@@ -25,8 +25,14 @@ Bins with no return keep ``hit = False`` and take the range interpolated
 (circularly, over the angle) from the nearest bins that have one, so that one
 empty bin does not throw a spike to the sensor's range into the scan image.
 Both are :class:`fprepro.scan.Scan` objects with ``unit = "m"``.
+
+A return's bin is that of its ray's azimuth step (:func:`cloud_bins`): the range noise lies along
+the ray, so ``atan2(y, x)`` of a point is its ray's azimuth, and the bin of each of the sensor's
+``azimuth_steps`` directions is computed once.
 """
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 
@@ -38,6 +44,18 @@ def angle_bins(x: np.ndarray, y: np.ndarray, beams: int) -> np.ndarray:
     """Beam index (nearest beam angle) of each XY direction."""
     a = np.arctan2(y, x)
     return np.floor(a * (beams / (2 * np.pi)) + 0.5).astype(np.int64) % beams
+
+
+@lru_cache(maxsize=16)
+def azimuth_bins(azimuth_steps: int, beams: int) -> np.ndarray:
+    """Beam index of each of a spinning sensor's azimuth steps (step ``k`` at ``2*pi*k/steps``)."""
+    a = 2 * np.pi * np.arange(azimuth_steps) / azimuth_steps
+    return angle_bins(np.cos(a), np.sin(a), beams)
+
+
+def cloud_bins(cloud: PointCloud, keep: np.ndarray, beams: int) -> np.ndarray:
+    """Beam index of each kept return of a cloud, from its azimuth step."""
+    return azimuth_bins(int(cloud.azimuth_steps), int(beams))[cloud.azimuth[keep]]
 
 
 def _fill_empty(r: np.ndarray, hit: np.ndarray) -> np.ndarray:
@@ -65,7 +83,7 @@ def outer_boundary(cloud: PointCloud, beams: int = DEFAULT_BEAMS, min_height: fl
     z = p[:, 2] + cloud.sensor_height
     keep = (z >= min_height) & (z <= max_height)
     x, y = p[keep, 0].astype(np.float64), p[keep, 1].astype(np.float64)
-    b = angle_bins(x, y, beams)
+    b = cloud_bins(cloud, keep, beams)
     r = np.zeros(beams)
     np.maximum.at(r, b, np.hypot(x, y))
     hit = np.bincount(b, minlength=beams) > 0
@@ -77,7 +95,7 @@ def raw_slice(cloud: PointCloud, beams: int = DEFAULT_BEAMS, max_elevation_deg: 
     rings = np.flatnonzero(np.abs(cloud.elevations) <= np.deg2rad(max_elevation_deg) + 1e-9)
     keep = np.isin(cloud.ring, rings)
     x, y = cloud.points[keep, 0].astype(np.float64), cloud.points[keep, 1].astype(np.float64)
-    b = angle_bins(x, y, beams)
+    b = cloud_bins(cloud, keep, beams)
     r = np.full(beams, np.inf)
     np.minimum.at(r, b, np.hypot(x, y))
     hit = np.isfinite(r)

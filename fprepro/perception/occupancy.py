@@ -77,6 +77,8 @@ class EgocentricMap:
     log_odds: np.ndarray = field(init=False)
     origin_index: np.ndarray = field(init=False)     # (ix0, iy0): odometry cell of grid cell (0, 0)
     frames: int = 0
+    _mark: np.ndarray = field(init=False, repr=False)      # one flag per cell, reused by every frame
+    _spare: np.ndarray = field(init=False, repr=False)     # the grid's second buffer, for shifts
 
     def __post_init__(self):
         n = int(round(self.spec.size_xy / self.spec.cell))
@@ -84,6 +86,8 @@ class EgocentricMap:
         if n < 4 or nz < 1 or n % 2:
             raise FpreproError(f"egocentric map of {n}x{n}x{nz} cells; size_xy / cell must be an even number >= 4")
         self.log_odds = np.zeros((n, n, nz), np.float32)
+        self._spare = np.zeros_like(self.log_odds)
+        self._mark = np.zeros(self.log_odds.size, bool)
         self.origin_index = np.array([-n // 2, -n // 2])
 
     @property
@@ -103,7 +107,7 @@ class EgocentricMap:
         new = self.centre_index(xy)
         d = new - self.origin_index
         if d.any():
-            self.log_odds = shifted(self.log_odds, int(d[0]), int(d[1]))
+            self.log_odds, self._spare = shifted(self.log_odds, int(d[0]), int(d[1]), out=self._spare), self.log_odds
             self.origin_index = new
         return d
 
@@ -113,9 +117,9 @@ class EgocentricMap:
         sensor = np.array([odom.x, odom.y, cloud.sensor_height])
         hit_cells, free_cells = self.frame_cells(sensor, to_odom(cloud, odom))
         flat = self.log_odds.reshape(-1)
-        flat[free_cells] += self.spec.log_odds_miss
-        flat[hit_cells] += self.spec.log_odds_hit          # a repeated index is updated once
-        np.clip(self.log_odds, self.spec.log_odds_min, self.spec.log_odds_max, out=self.log_odds)
+        lo, hi = self.spec.log_odds_min, self.spec.log_odds_max
+        flat[free_cells] = np.clip(flat[free_cells] + np.float32(self.spec.log_odds_miss), lo, hi)
+        flat[hit_cells] = np.clip(flat[hit_cells] + np.float32(self.spec.log_odds_hit), lo, hi)  # repeats: once
         self.frames += 1
 
     def to_grid(self, pts: np.ndarray) -> np.ndarray:
@@ -135,46 +139,52 @@ class EgocentricMap:
         ``sensor`` (3,) and ``pts`` (N, 3) in the odometry frame, z above the floor.
         """
         shape = np.array(self.shape, float)
-        n_cells = self.log_odds.size
         gs, gp = self.to_grid(sensor[None, :])[0], self.to_grid(pts)
-        inside = np.all((gp >= 0) & (gp < shape), axis=1)
+        inside = inside_box(gp, np.zeros(3), shape)
         hit = self.flat_index(gp[inside])
         end = clip_to_box(gs, gp, np.full(3, 1e-6), shape - 1e-6)
-        mark = np.zeros(n_cells, bool)
+        mark = self._mark                                   # all False between frames
         mark[self.flat_index(end)] = True                   # distinct end cells
         targets = np.flatnonzero(mark)
         centres = np.stack(np.unravel_index(targets, self.shape), axis=1) + 0.5
-        mark[:] = False
+        mark[targets] = False
         mark[self.ray_samples(gs, centres)] = True
         mark[hit] = False
-        return hit, np.flatnonzero(mark)
+        free = np.flatnonzero(mark)
+        mark[free] = False
+        return hit, free
 
     def ray_samples(self, gs: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """Flat indices of cells sampled every ``ray_step`` cells from ``gs`` towards ``ends`` (grid units),
-        stopping half a cell short of each end."""
+        stopping half a cell short of each end.  One pass per axis over all samples of all rays (each ray's
+        direction repeated, not gathered; the cell index assembled in floating point, exact below 2**53)."""
         step = self.spec.ray_step
         v = (ends - gs).astype(np.float32)
         length = np.sqrt((v * v).sum(axis=1))
         count = np.maximum(np.floor((length - 0.5) / step).astype(np.int64) + 1, 0)
-        ray = np.repeat(np.arange(ends.shape[0]), count)
-        first = np.repeat(np.cumsum(count) - count, count)
-        t = ((np.arange(ray.size) - first) * step).astype(np.float32)
+        first = np.cumsum(count) - count
+        t = (np.arange(int(count.sum())) - np.repeat(first, count)).astype(np.float32)
+        t *= np.float32(step)                                   # exact: small integers times 0.5
         u = v / np.maximum(length, 1e-6)[:, None]
         _, ny, nz = self.shape
-        ix = np.floor(gs[0] + u[ray, 0] * t).astype(np.int64)
-        iy = np.floor(gs[1] + u[ray, 1] * t).astype(np.int64)
-        iz = np.floor(gs[2] + u[ray, 2] * t).astype(np.int64)
-        return (ix * ny + iy) * nz + iz
+        flat = None
+        for axis, stride in ((0, ny * nz), (1, nz), (2, 1)):
+            c = np.repeat(u[:, axis], count)
+            c *= t
+            cell = np.floor(c + gs[axis])                       # float64, as gs is
+            flat = cell * stride if flat is None else flat + cell * stride
+        return flat.astype(np.int64)
 
     def flatten(self) -> FlatMap:
         """The 2D map over the robot's height band (Fig. 4a)."""
         c = self.spec.cell
         k0 = max(int(np.floor(self.band[0] / c)), 0)
         k1 = min(int(np.ceil(self.band[1] / c)), self.shape[2])
-        band = self.log_odds[:, :, k0:k1]
-        occ = (band > self.spec.occupied_threshold).any(axis=2)
-        free = ~occ & (band < self.spec.free_threshold).any(axis=2)
-        state = np.where(occ, OCCUPIED, np.where(free, FREE, UNKNOWN)).astype(np.uint8).T
+        hi = self.log_odds[:, :, k0:k1].max(axis=2, initial=-np.inf)
+        lo = self.log_odds[:, :, k0:k1].min(axis=2, initial=np.inf)
+        occ = hi > self.spec.occupied_threshold
+        free = ~occ & (lo < self.spec.free_threshold)
+        state = (OCCUPIED * occ + FREE * free).astype(np.uint8).T
         o = self.origin
         return FlatMap(np.ascontiguousarray(state), (float(o[0]), float(o[1])), float(c))
 
@@ -188,10 +198,20 @@ def to_odom(cloud: PointCloud, odom: Pose2D) -> np.ndarray:
     return np.stack([x, y, p[:, 2] + cloud.sensor_height], axis=1)
 
 
+def inside_box(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray, closed: bool = False) -> np.ndarray:
+    """Whether each point ``(N, 3)`` lies in the box ``[lo, hi)`` (``closed``: ``[lo, hi]``), column by column
+    (a reduction over rows of three is numpy's slow case)."""
+    below_hi = np.less_equal if closed else np.less
+    ok = (pts[:, 0] >= lo[0]) & below_hi(pts[:, 0], hi[0])
+    for k in (1, 2):
+        ok &= (pts[:, k] >= lo[k]) & below_hi(pts[:, k], hi[k])
+    return ok
+
+
 def clip_to_box(origin: np.ndarray, pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Segments ``origin -> pts`` cut where they leave the box ``[lo, hi]`` (origin inside)."""
     out = np.array(pts, dtype=float)
-    outside = np.flatnonzero(np.any((out < lo) | (out > hi), axis=1))
+    outside = np.flatnonzero(~inside_box(out, lo, hi, closed=True))
     v = out[outside] - origin
     with np.errstate(divide="ignore", invalid="ignore"):
         t_hi = np.where(v > 0, (hi - origin) / v, np.inf)
@@ -201,9 +221,13 @@ def clip_to_box(origin: np.ndarray, pts: np.ndarray, lo: np.ndarray, hi: np.ndar
     return out
 
 
-def shifted(grid: np.ndarray, dx: int, dy: int) -> np.ndarray:
-    """``grid`` with its data moved by ``(-dx, -dy)`` cells; cells entering at the border are 0 (unknown)."""
-    out = np.zeros_like(grid)
+def shifted(grid: np.ndarray, dx: int, dy: int, out: np.ndarray | None = None) -> np.ndarray:
+    """``grid`` with its data moved by ``(-dx, -dy)`` cells; cells entering at the border are 0 (unknown).
+    ``out``: a buffer of the same shape to write into (not ``grid`` itself)."""
+    if out is None:
+        out = np.zeros_like(grid)
+    else:
+        out[...] = 0
     nx, ny = grid.shape[:2]
     if abs(dx) >= nx or abs(dy) >= ny:
         return out

@@ -15,6 +15,7 @@ from scipy import ndimage
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D, check_scale, pose_pixels_to_meters
+from fprepro.memory import keep_freed_memory
 from fprepro.sim.config import ClutterSpec, Environment, SceneSpec, floorplan_for, load_environment
 from fprepro.sim.lidar import Lidar
 from fprepro.sensors import Observation
@@ -75,6 +76,7 @@ def make_simulation(plan: Floorplan, meters_per_pixel: float, start: Pose2D | No
     """A simulation of ``plan`` at true scale; ``start`` in floorplan pixels (default: a seeded free pose)."""
     env = env or load_environment()
     s = check_scale(meters_per_pixel)
+    keep_freed_memory()                  # every frame allocates and frees the same temporaries (fprepro.memory)
     world = build_world(plan, s, clutter, wall_height, ceiling, env.robot.radius, pieces)
     rng = np.random.default_rng(seed)
     if start is None:
