@@ -31,6 +31,7 @@ BENCH_MODULES = {
     "retrieval": "fprepro.localization.bench",
     "localization": "fprepro.eval.bench",
     "navigation": "fprepro.eval.navigation_bench",
+    "sim": "fprepro.eval.sim_bench",
 }
 
 

@@ -20,6 +20,7 @@ driven path; ``SPL_first`` is the first route's.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -109,12 +110,13 @@ POSE_SOURCES = ("truth", "estimated")
 
 
 def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, seed: int = 0,
-              localizer: ScalelessLocalizer | None = None) -> RouteResult:
+              localizer: ScalelessLocalizer | None = None, step_times: list | None = None) -> RouteResult:
     """One point-goal route (see the module docstring).  Without ``localizer`` the pose source is the
     truth; with it, the robot's own localization: noisy odometry, and the pose and scale the localizer
     estimates from the outer boundary (it is told the route's start pose in floorplan pixels, as the task
     gives it, never the scale).  Success: the robot stopped and its *true* position is within the goal
-    tolerance."""
+    tolerance.  ``step_times`` (optional): receives ``time.perf_counter()`` at the start of every step
+    (simulator and robot side; ``python -m fprepro bench sim``)."""
     mpp = sim.world.meters_per_pixel
     start_px, goal_px = np.asarray(start_px, float), np.asarray(goal_px, float)
     shortest = geodesic_m(robot_cspace(sim, env.robot.radius), start_px, goal_px, mpp)
@@ -130,6 +132,8 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
     budget = BUDGET_FACTOR * shortest / agent.mppi.config.v_max + BUDGET_MARGIN_S
     prev, t, driven, success, traj, replans = sim.robot.pose, 0.0, 0.0, False, [], []
     for k in range(int(np.ceil(budget / sim.period))):
+        if step_times is not None:
+            step_times.append(time.perf_counter())
         obs = sim.observe()
         true = sim.robot.pose
         if localizer is None:
@@ -160,11 +164,14 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
 
 def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Environment | None = None,
                  progress=None, pose: str = "truth", interpreter: InterpreterConfig | None = None,
-                 encoder: SceneEncoder | None = None) -> list[RouteResult]:
+                 encoder: SceneEncoder | None = None, prepared: PreparedFloorplan | None = None,
+                 step_times: list | None = None) -> list[RouteResult]:
     """``routes`` (``[(start_px, goal_px), ...]``) in sequence in ``scene``'s cluttered world, with the pose
     source ``pose`` (``truth`` or ``estimated``: the localization of III-C, one localizer for the whole
     sequence, so its scale estimate carries over from route to route).  ``interpreter`` and ``encoder``
-    swap the FTG's making and the retrieval encoder (default: the kit's)."""
+    swap the FTG's making and the retrieval encoder (default: the kit's); ``prepared``: the plan's prepared
+    floorplan for the localizer, when the caller has it already (a sweep builds it once per plan);
+    ``step_times``: see :func:`run_route`."""
     if pose not in POSE_SOURCES:
         raise FpreproError(f"unknown pose source {pose!r}; use {' or '.join(POSE_SOURCES)}")
     env = env or load_environment()
@@ -175,12 +182,13 @@ def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Envi
     localizer = None
     if pose == "estimated":
         encoder = encoder if encoder is not None else load_encoder()
-        prepared = PreparedFloorplan.build(plan, encoder, interpretation=it)   # after H copied the FTG
+        if prepared is None:
+            prepared = PreparedFloorplan.build(plan, encoder, interpretation=it)   # after H copied the FTG
         localizer = ScalelessLocalizer(prepared, encoder, np.random.default_rng([seed, 31]))
     out = []
     with make_simulation(plan, sc.true_meters_per_pixel, None, sc.clutter, seed, env, sc.wall_height) as sim:
         for i, (start, goal) in enumerate(routes):
-            out.append(run_route(sim, agent, env, start, goal, seed, localizer))
+            out.append(run_route(sim, agent, env, start, goal, seed, localizer, step_times))
             if progress:
                 progress(f"{scene} {method} ({pose} pose) route {i + 1}/{len(routes)}: {out[-1].summary()}")
     return out

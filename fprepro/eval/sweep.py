@@ -186,8 +186,10 @@ def run_task(task: EpisodeTask, cache: SetupCache | None = None) -> tuple[list[d
     if task.experiment != "table3":
         return [_tidy({**base, **_localization_row(task, cache)})], None
     _, method, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
+    prepared = cache.prepared_floorplan(cache.env.scene(task.scene).source) if pose == "estimated" else None
     results = run_episodes(task.scene, method, scene_routes(task.scene, task.profile, cache.env), task.seed,
-                           cache.env, pose=pose, interpreter=cache.interpreter, encoder=cache.encoder_override)
+                           cache.env, pose=pose, interpreter=cache.interpreter, encoder=cache.encoder_override,
+                           prepared=prepared)
     return [_tidy({**base, "route": i, **r.summary()}) for i, r in enumerate(results)], results
 
 

@@ -159,8 +159,8 @@ class Lidar:
     def scan(self, world, pose: Pose2D, height: float, noise: bool = True, backend: str | None = None) -> PointCloud:
         """One frame from a sensor at world ``pose`` (metres) and ``height`` above the floor of a
         :class:`~fprepro.sim.world.World`, cast by ``backend`` (default ``[lidar] backend``)."""
-        start, _ = self.world_rays(pose, height)
         d = self.rotated(pose)
+        start = np.array([pose.x, pose.y, height]) + self.spec.min_range * d
         t = world.caster(backend or self.spec.backend, self.spec.threads).cast(start, d, self.spec.max_range - self.spec.min_range)
         hit = np.isfinite(t)
         r = self.spec.min_range + t[hit]
