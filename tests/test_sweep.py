@@ -37,6 +37,21 @@ def test_tasks_are_one_per_episode():
         sweep.make_tasks("table3", rows=["Ours (F + W Node)", "RRT*"])
 
 
+def test_longest_expected_tasks_go_first():
+    """LPT: Table III's estimated-pose episodes (the longest) first, every task once; a localization task's
+    cost counts its recording, so the full profile's replays come before the quick profile's."""
+    env = sweep.load_environment()
+    tasks = sweep.make_tasks("table3", "full", seeds=1)
+    order = sweep.longest_first(tasks, env)
+    assert sorted(order) == list(range(len(tasks)))
+    costs = [sweep.expected_seconds(tasks[i], env) for i in order]
+    assert costs == sorted(costs, reverse=True)
+    assert tasks[order[0]].row == "Ours, estimated pose"
+    mixed = sweep.make_tasks("table2", "quick", scenes=SCENE) + sweep.make_tasks("table2", "full", scenes=SCENE)
+    first = sweep.longest_first(mixed, env)[: len(mixed) // 2]
+    assert {mixed[i].profile for i in first} == {"full"}
+
+
 def test_tidy_csv_round_trips_exactly(tmp_path):
     rows = [sweep._tidy({"experiment": "table3", "profile": "quick", "scene": "hm3d_1", "row": "SLAM",
                          "seed_index": 0, "seed": 123, "route": 1, "success": True, "spl": 0.1 + 0.2,

@@ -39,6 +39,7 @@ from fprepro.floorplan.sources import open_floorplan
 from fprepro.localization.amcl import AmclConfig
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import PreparedFloorplan
+from fprepro.memory import keep_freed_memory
 from fprepro.paths import REPO, config_hash, kit_version, results_dir
 from fprepro.sim.config import Environment, load_environment
 
@@ -132,6 +133,9 @@ class SetupCache:
     setups: dict = field(default_factory=dict)
     prepared: dict = field(default_factory=dict)
     _encoder: object = None
+
+    def __post_init__(self):
+        keep_freed_memory()          # the process that runs episodes reuses freed memory (fprepro.memory)
 
     @property
     def encoder(self):
@@ -236,6 +240,52 @@ def _worker_cache() -> SetupCache:
     return worker.fprepro_cache
 
 
+# ------------------------------------------------------------------------------------------ scheduling
+# Expected cost of a task in seconds of one core (2-core kit machine, Embree LiDAR), for longest-first
+# scheduling only: no result depends on it.  Navigation: the routes' straight-line length driven at
+# MPPI's cruise (~0.45 m/s) at ~5x real time, twice that with the robot's own localization, plus the
+# set-up of a world; localization replays: a fraction of a millisecond per frame and method (the
+# per-frame fits are the set-up's); a set-up: its recording (~100 frames/s) and its per-frame fits.
+NAV_SECONDS_PER_M = 0.5
+NAV_ESTIMATED_FACTOR = 2.0
+NAV_SETUP_S = 5.0
+REPLAY_SECONDS_PER_FRAME = {"ours": 0.002, "li": 0.004, "amcl": 0.003, "amcl-clean": 0.003}
+SETUP_SECONDS_PER_FRAME = 0.025
+
+
+def expected_seconds(task: EpisodeTask, env: Environment) -> float:
+    """A rough a-priori cost of ``task`` (see above), to run the longest tasks first."""
+    from fprepro.eval.localization import PROFILE_FRAMES
+    if task.experiment == "table3":
+        _, _, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
+        metres = sum(float(np.hypot(g[0] - s[0], g[1] - s[1])) * env.scene(task.scene).true_meters_per_pixel
+                     for s, g in scene_routes(task.scene, task.profile, env))
+        return NAV_SETUP_S + metres * NAV_SECONDS_PER_M * (NAV_ESTIMATED_FACTOR if pose == "estimated" else 1.0)
+    method = ("ours" if task.row == "ours" else "amcl") if task.experiment == "scale" else \
+        KIDNAP_METHODS[task.row][0] if task.experiment == "kidnap" else next(r[1] for r in TABLE2_ROWS
+                                                                            if r[0] == task.row)
+    return PROFILE_FRAMES[task.profile] * REPLAY_SECONDS_PER_FRAME.get(method, 0.003)
+
+
+def setup_seconds(key: tuple) -> float:
+    """Expected cost of a localization set-up (its recording and per-frame fits)."""
+    from fprepro.eval.localization import PROFILE_FRAMES
+    return PROFILE_FRAMES[key[1]] * SETUP_SECONDS_PER_FRAME
+
+
+def longest_first(tasks: list[EpisodeTask], env: Environment) -> list[int]:
+    """Indices of ``tasks`` by expected cost, longest first (LPT), each set-up counted with the tasks that
+    wait for it; ties keep the tasks' order."""
+    waiting: dict = {}
+    for t in tasks:
+        if t.experiment != "table3":
+            waiting[_setup_key(t)] = waiting.get(_setup_key(t), 0.0) + expected_seconds(t, env)
+    def cost(t):
+        own = expected_seconds(t, env)
+        return own if t.experiment == "table3" else own + setup_seconds(_setup_key(t)) + waiting[_setup_key(t)]
+    return sorted(range(len(tasks)), key=lambda i: -cost(tasks[i]))
+
+
 def _setup_key(task: EpisodeTask) -> tuple:
     return task.scene, task.profile, task.seed, KIDNAP_AT_S if task.experiment == "kidnap" else None
 
@@ -305,17 +355,31 @@ def dask_client(scheduler: str | None = None, workers: int = 2):
 
 def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: int = 2, progress=None,
              keep: dict | None = None) -> list[dict]:
-    """Every task as its own Dask task; rows come back in the tasks' order, whatever order they finish in."""
+    """Every task as its own Dask task, longest expected first (:func:`longest_first`, as Dask priorities:
+    a set-up's priority is that of the tasks that wait for it); rows come back in the tasks' order,
+    whatever order they finish in."""
     from distributed import as_completed      # only for a distributed run
+    env = load_environment()
+    order = longest_first(tasks, env)
+    rank = {i: len(order) - r for r, i in enumerate(order)}          # higher runs first
     with dask_client(scheduler, workers) as client:
-        env = load_environment()
-        keys = list(dict.fromkeys(_setup_key(t) for t in tasks if t.experiment != "table3"))
-        prepared = {src: client.submit(_worker_prepared, src, key=f"fprepro-prepared-{src}", pure=False)
-                    for src in dict.fromkeys(env.scene(k[0]).source for k in keys)}
+        keys = list(dict.fromkeys(_setup_key(tasks[i]) for i in order if tasks[i].experiment != "table3"))
+        top = {}
+        for i in order:
+            if tasks[i].experiment != "table3":
+                top.setdefault(_setup_key(tasks[i]), rank[i])
+        sources = {}
+        for key in keys:
+            src = env.scene(key[0]).source
+            sources[src] = max(sources.get(src, 0), top[key])
+        prepared = {src: client.submit(_worker_prepared, src, key=f"fprepro-prepared-{src}", pure=False,
+                                       priority=p) for src, p in sources.items()}
         setups = {key: client.submit(_worker_setup, key, prepared[env.scene(key[0]).source],
-                                     key=f"fprepro-setup-{'-'.join(map(str, key))}", pure=False) for key in keys}
-        futures = {client.submit(_worker_task, t, setups.get(_setup_key(t)), key=f"fprepro-{i}-{t.label()}",
-                                 pure=False): i for i, t in enumerate(tasks)}
+                                     key=f"fprepro-setup-{'-'.join(map(str, key))}", pure=False, priority=top[key])
+                  for key in keys}
+        futures = {client.submit(_worker_task, tasks[i], setups.get(_setup_key(tasks[i])),
+                                 key=f"fprepro-{i}-{tasks[i].label()}", pure=False, priority=rank[i]): i
+                   for i in order}
         done: dict[int, tuple] = {}
         for fut in _progress(as_completed(futures), progress):
             done[futures[fut]] = fut.result()
