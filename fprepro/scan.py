@@ -111,13 +111,26 @@ def normalisation_ranges(ranges: np.ndarray, hit: np.ndarray, quantile: float = 
     """The range :func:`scan_image` maps to ``radius_fraction * size``, per scan of a batch ``(b, n)``.
 
     The ``quantile`` of the hit ranges; 1 where a scan has no hit (or the quantile is not positive).
+    Bit for bit ``np.nanquantile`` of the hit ranges (its default linear method), vectorised over the
+    batch: each row's hits sorted, then numpy's virtual index ``(n - 1) q`` and its ``_lerp``.
     """
-    r = np.where(np.asarray(hit, bool), np.asarray(ranges, np.float64), np.nan)
-    q = np.full(r.shape[0], np.nan)
-    some = np.isfinite(r).any(axis=1)
-    if some.any():
-        q[some] = np.nanquantile(r[some], quantile, axis=1)
-    return np.where(np.isfinite(q) & (q > 0), q, 1.0)
+    r = np.atleast_2d(np.asarray(ranges, np.float64))
+    valid = np.atleast_2d(np.asarray(hit, bool)) & ~np.isnan(r)
+    n = np.count_nonzero(valid, axis=1)
+    s = np.sort(np.where(valid, r, np.nan), axis=1)                  # hits first, ascending (NaN last)
+    v = (n - 1) * float(quantile)
+    prev = np.floor(v)
+    above = v >= n - 1                                                # numpy takes the last hit twice
+    lo = np.where(above, n - 1, prev).astype(np.intp)
+    hi = np.where(above, n - 1, prev + 1).astype(np.intp)
+    gamma = v - np.where(above, -1.0, prev)
+    rows = np.arange(len(r))
+    a, b = s[rows, lo], s[rows, hi]
+    with np.errstate(invalid="ignore"):
+        diff = b - a
+        q = np.where(gamma >= 0.5, b - diff * (1 - gamma), a + diff * gamma)
+        q = np.where(n > 0, q, np.nan)
+        return np.where(np.isfinite(q) & (q > 0), q, 1.0)
 
 
 def normalisation_range(scan: Scan, quantile: float = 0.9) -> float:
@@ -138,8 +151,18 @@ def scan_image(scan: Scan, size: int = SCAN_IMAGE_SIZE, radius_fraction: float =
 
 
 def scan_images(scans: list[Scan], size: int = SCAN_IMAGE_SIZE, **kw) -> np.ndarray:
-    """Stack of :func:`scan_image` images, shape ``(n, size, size)``."""
-    return np.stack([scan_image(s, size, **kw).image for s in scans]) if scans else np.zeros((0, size, size), np.float32)
+    """Stack of :func:`scan_image` images, shape ``(n, size, size)``.
+
+    Scans of one beam count get their normalisation (:func:`normalisation_ranges`) in one batch."""
+    if not scans:
+        return np.zeros((0, size, size), np.float32)
+    if kw.get("pixels_per_unit") is None and len({s.beams for s in scans}) == 1:
+        q = normalisation_ranges(np.stack([s.ranges for s in scans]), np.stack([s.hit for s in scans]),
+                                 kw.get("quantile", 0.9))
+        ppu = kw.get("radius_fraction", 0.4) * size / q
+        kw = {k: v for k, v in kw.items() if k not in ("pixels_per_unit", "quantile")}
+        return np.stack([scan_image(s, size, pixels_per_unit=float(p), **kw).image for s, p in zip(scans, ppu)])
+    return np.stack([scan_image(s, size, **kw).image for s in scans])
 
 
 def scan_polygon(scan: Scan, pose: Pose2D) -> np.ndarray:

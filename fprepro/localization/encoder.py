@@ -23,6 +23,7 @@ from fprepro.scan import Scan, scan_images
 
 WEIGHTS = DATA / "encoder.pt"
 CARD = DATA / "encoder_card.json"
+SMALL_BATCH = 4             # batches up to this size are embedded on one intra-op thread
 
 
 class TorchScanEncoder:
@@ -43,15 +44,31 @@ class TorchScanEncoder:
         self.model, self.size, self.dim, self.batch = model, int(size), int(dim), int(batch)
 
     def embed_images(self, images: np.ndarray) -> np.ndarray:
-        """Unit-norm embeddings ``(n, dim)`` of scan images ``(n, size, size)``, in eval mode."""
+        """Unit-norm embeddings ``(n, dim)`` of scan images ``(n, size, size)``, in eval mode.
+
+        Runs under ``torch.inference_mode``; the model is switched to eval (and back) only if it is in
+        training mode.  A batch of at most :data:`SMALL_BATCH` images (the robot's one query per frame)
+        runs on one intra-op thread: for a single 64 x 64 image the second thread costs more than it
+        gives, and a busy second core stalls it; the results are the same.
+        """
         was = self.model.training
-        self.model.eval()
+        if was:
+            self.model.eval()
         out = []
-        with torch.no_grad():
-            for i in range(0, len(images), self.batch):
-                x = torch.from_numpy(np.ascontiguousarray(images[i:i + self.batch], np.float32))[:, None]
-                out.append(self.model(x).numpy())
-        self.model.train(was)
+        threads = torch.get_num_threads()
+        small = len(images) <= SMALL_BATCH and threads > 1
+        try:
+            if small:
+                torch.set_num_threads(1)
+            with torch.inference_mode():
+                for i in range(0, len(images), self.batch):
+                    x = torch.from_numpy(np.ascontiguousarray(images[i:i + self.batch], np.float32))[:, None]
+                    out.append(self.model(x).numpy())
+        finally:
+            if small:
+                torch.set_num_threads(threads)
+            if was:
+                self.model.train(True)
         return np.concatenate(out) if out else np.zeros((0, self.dim), np.float32)
 
     def embed_scans(self, scans: Sequence[Scan]) -> np.ndarray:

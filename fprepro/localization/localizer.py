@@ -15,6 +15,11 @@ Per LiDAR frame the robot has its outer boundary (metres, sensor frame) and an o
 
 Robot side: it reads the floorplan, the encoder and its own sensor stream -- never the true scale or
 pose.  :class:`PreparedFloorplan` holds what is computed once per plan (FTG, Table I attributes).
+
+Per frame, the observation's SIFT features (step 2) are computed on a worker thread while step 1 embeds
+and ranks it (:meth:`ScalelessLocalizer.retrieve` starts them, when the estimator has ``prefetch``), and
+the reference images of recently retrieved nodes are kept (a :class:`FeatureCache`): the same results,
+sooner.
 """
 from __future__ import annotations
 
@@ -29,7 +34,8 @@ from fprepro.geometry import Pose2D
 from fprepro.localization.particle_filter import (FilterConfig, GaussianMixtureSensorModel, ParticleFilter,
                                                   ScaleEstimator, SensorConfig)
 from fprepro.localization.retrieval import REGION_SAMPLES, NodeIndex, add_node_embeddings
-from fprepro.localization.sift_pose import SiftConfig, SiftPoseEstimator, add_sift_features, node_candidates
+from fprepro.localization.sift_pose import (FeatureCache, SiftConfig, SiftPoseEstimator, add_sift_features,
+                                            node_candidates)
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
 from fprepro.stages import PoseEstimator, PoseHypothesis, SceneEncoder, SensorModel
@@ -104,6 +110,7 @@ class ScalelessLocalizer:
     scale: ScaleEstimator = field(default_factory=ScaleEstimator)
     filter_config: LocalizerConfig | None = None     # the filter and sensor model; default the floorplan's
     pf: ParticleFilter = field(init=False)
+    reference_cache: FeatureCache = field(default_factory=FeatureCache)   # recent candidates' features
 
     def __post_init__(self):
         cfg = self.floorplan.config if self.filter_config is None else \
@@ -121,15 +128,21 @@ class ScalelessLocalizer:
         self.pf.init_global(self.floorplan.plan.free)
 
     def retrieve(self, outer: Scan) -> list[tuple]:
-        """III-C.1: the top-K nodes ``(node, score, reference)`` for one outer boundary."""
+        """III-C.1: the top-K nodes ``(node, score, reference)`` for one outer boundary.
+
+        First starts the estimator's features of ``outer`` on its worker thread (``prefetch``, if it has
+        one), so that :meth:`fit` of the same ``outer`` finds them ready."""
         fp = self.floorplan
+        prefetch = getattr(self.estimator, "prefetch", None)
+        if prefetch is not None:
+            prefetch(outer)
         return fp.index.top_references(self.encoder.embed_scans([outer])[0], fp.config.k)
 
     def fit(self, outer: Scan, retrieved: list[tuple]) -> list[PoseHypothesis]:
         """III-C.2: the accepted similarity poses of the retrieved nodes."""
         fp = self.floorplan
         candidates = node_candidates(fp.graph, retrieved, use_regions=fp.config.region_samples > 0,
-                                     config=fp.config.sift)
+                                     config=fp.config.sift, cache=self.reference_cache)
         return self.estimator.estimate(outer, candidates)
 
     def hypotheses(self, outer: Scan) -> list[PoseHypothesis]:

@@ -16,7 +16,7 @@ Sensor model (the paper's equation).  The ``K`` accepted pose hypotheses
                             * exp(-1/2 (x - mu_k)^T Sigma_k^-1 (x - mu_k))
 
 with the heading residual wrapped to ``(-pi, pi]``.  :func:`mixture_log_density`
-computes its logarithm with ``scipy.special.logsumexp``; each update adds it to
+computes its logarithm with :func:`logsumexp` (``scipy.special.logsumexp``'s result); each update adds it to
 the particles' log weights.
 
 Motion model: the odometry model of Probabilistic Robotics (Table 5.6,
@@ -65,7 +65,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.special import logsumexp
 
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D, wrap_angle
@@ -77,6 +76,29 @@ LOG_2PI = float(np.log(2.0 * np.pi))
 def wrap_residual(a):
     """Wrap angle residuals (radians) to ``(-pi, pi]``: ``pi`` and ``-pi`` both map to ``pi``."""
     return np.pi - (np.pi - np.asarray(a, dtype=float)) % (2.0 * np.pi)
+
+
+def logsumexp(a: np.ndarray, axis: int | None = None) -> np.ndarray | float:
+    """``log(sum(exp(a)))`` over ``axis`` (None: all) of a real array, bit for bit ``scipy.special.logsumexp``.
+
+    The same arithmetic as SciPy's real-valued path -- the maxima ``a_max`` and their count ``m`` taken
+    out of the sum, ``log1p(s / m) + log(m) + a_max``, and the plain ``log(sum(exp(a)))`` where that is
+    not finite -- without its array-API dispatch, which costs more than the sum for the filter's sizes.
+    """
+    a = np.atleast_1d(np.asarray(a, np.float64))
+    axis = tuple(range(a.ndim)) if axis is None else axis
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a_max = np.max(a, axis=axis, keepdims=True)
+        is_max = a == a_max
+        m = np.sum(is_max, axis=axis, keepdims=True, dtype=np.float64)
+        s = np.sum(np.exp(np.where(is_max, -np.inf, a) - a_max), axis=axis, keepdims=True)
+        s = np.where(s == 0, s, s / m)
+        out = np.log1p(s) + np.log(m) + a_max
+        bad = ~np.isfinite(out)
+        if bad.any():
+            out = np.where(bad, np.log(np.sum(np.exp(a), axis=axis, keepdims=True)), out)
+    out = np.squeeze(out, axis=axis)
+    return out[()] if out.ndim == 0 else out
 
 
 def _positive(name: str, value: float, allow_zero: bool = False) -> float:
@@ -95,10 +117,14 @@ def _pose_rows(hypotheses: Sequence[PoseHypothesis]) -> np.ndarray:
 
 def squared_mahalanobis(x: np.ndarray, mu: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """``(N, K)`` squared Mahalanobis distances of poses ``x`` ``(N, 3)`` to ``mu`` ``(K, 3)`` under
-    ``diag(sigma^2)`` (``sigma`` ``(3,)`` or ``(K, 3)``), heading residuals wrapped to ``(-pi, pi]``."""
-    d = x[:, None, :] - mu[None, :, :]
-    d[..., 2] = wrap_residual(d[..., 2])
-    return np.sum((d / np.broadcast_to(sigma, mu.shape)[None]) ** 2, axis=-1)
+    ``diag(sigma^2)`` (``sigma`` ``(3,)`` or ``(K, 3)``), heading residuals wrapped to ``(-pi, pi]``.
+
+    Summed per coordinate as ``(x^2 + y^2) + theta^2``, the order of ``np.sum`` over the last axis."""
+    s = np.broadcast_to(sigma, mu.shape)
+    qx = ((x[:, None, 0] - mu[None, :, 0]) / s[None, :, 0]) ** 2
+    qy = ((x[:, None, 1] - mu[None, :, 1]) / s[None, :, 1]) ** 2
+    qt = (wrap_residual(x[:, None, 2] - mu[None, :, 2]) / s[None, :, 2]) ** 2
+    return (qx + qy) + qt
 
 
 def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -166,18 +192,24 @@ class GaussianMixtureSensorModel:
 
     def log_likelihood(self, particles: np.ndarray, hypotheses: Sequence[PoseHypothesis],
                        pixels_per_meter: float | None) -> np.ndarray:
+        return self.log_likelihoods(particles, hypotheses, pixels_per_meter)[0]
+
+    def log_likelihoods(self, particles: np.ndarray, hypotheses: Sequence[PoseHypothesis],
+                        pixels_per_meter: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`log_likelihood` and the plain mixture's log density it is floored from (the same
+        array without an outlier floor), so the filter's lost test need not compute the mixture again."""
         n = len(np.asarray(particles).reshape(-1, 3))
         if not hypotheses:
-            return np.zeros(n)
+            return np.zeros(n), np.zeros(n)
         if pixels_per_meter is None:
             pixels_per_meter = float(np.median([h.pixels_per_meter for h in hypotheses]))
         sigma = self.sigma(pixels_per_meter)
         log_p = mixture_log_density(particles, _pose_rows(hypotheses), sigma)
         c = self.config.outlier_sigmas
         if c is None:
-            return log_p
+            return log_p, log_p
         floor = -0.5 * (3 * LOG_2PI + np.sum(np.log(sigma ** 2))) - 0.5 * c * c - np.log(len(hypotheses))
-        return np.maximum(log_p, floor)
+        return np.maximum(log_p, floor), log_p
 
 
 # ---------------------------------------------------------------------------- online scale estimate
@@ -209,6 +241,7 @@ class ScaleEstimator:
         self._log_scales: deque[float] = deque(maxlen=self.window)
         self._weights: deque[float] = deque(maxlen=self.window)
         self.count = 0                                  # accepted values ever seen
+        self._cache: dict = {}                          # value / relative_std until the next update
 
     def update(self, hypotheses: Sequence[PoseHypothesis]) -> float | None:
         """Add the hypotheses' scales (non-finite or non-positive ones are skipped); return :attr:`value`."""
@@ -220,6 +253,7 @@ class ScaleEstimator:
             self._log_scales.append(np.log(s))
             self._weights.append(w)
             self.count += 1
+            self._cache = {}
         return self.value
 
     def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -230,13 +264,20 @@ class ScaleEstimator:
         """Pixels per metre, or ``None`` before any accepted hypothesis."""
         if not self._log_scales:
             return None
-        return float(np.exp(weighted_median(*self._arrays())))
+        if "value" not in self._cache:
+            self._cache["value"] = float(np.exp(weighted_median(*self._arrays())))
+        return self._cache["value"]
 
     @property
     def relative_std(self) -> float | None:
         """Relative standard deviation of :attr:`value`; ``None`` before any, ``inf`` with a single value."""
         if not self._log_scales:
             return None
+        if "rel" not in self._cache:
+            self._cache["rel"] = self._relative_std()
+        return self._cache["rel"]
+
+    def _relative_std(self) -> float:
         v, w = self._arrays()
         if len(v) < 2:
             return float("inf")
@@ -461,18 +502,19 @@ class ParticleFilter:
         gm = isinstance(self.sensor_model, GaussianMixtureSensorModel)
         return (self.sensor_model if gm else GaussianMixtureSensorModel()).sigma(ppm)
 
-    def _lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float) -> bool:
+    def _lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float, plain: np.ndarray | None = None) -> bool:
         """Whether the cloud is far from every hypothesis: the plain mixture (no outlier floor), averaged
-        over the weighted particles, relative to its peak, below ``lost_likelihood``."""
+        over the weighted particles, relative to its peak, below ``lost_likelihood``.  ``plain``: that
+        mixture's log density at the particles, if already computed (with this ``ppm``'s spread)."""
         mu, sigma = _pose_rows(hypotheses), self._spread(ppm)
-        log_lik = mixture_log_density(self.particles, mu, sigma)
+        log_lik = mixture_log_density(self.particles, mu, sigma) if plain is None else plain
         peak = np.max(mixture_log_density(mu, mu, sigma))
         mean_ratio = logsumexp(self.log_weights + log_lik) - peak
         return bool(mean_ratio < np.log(self.config.lost_likelihood))
 
-    def _track_lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float) -> None:
+    def _track_lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float, plain: np.ndarray | None = None) -> None:
         """Count consecutive lost updates whose hypotheses agree (module docstring)."""
-        if not self._lost(hypotheses, ppm):
+        if not self._lost(hypotheses, ppm, plain):
             self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0
             return
         mu = _pose_rows(hypotheses)
@@ -509,11 +551,15 @@ class ParticleFilter:
         self.injected = 0
         if not hypotheses:
             return
-        log_lik = np.asarray(self.sensor_model.log_likelihood(self.particles, hypotheses, pixels_per_meter),
-                             dtype=float)
+        plain = None              # the kit's own model gives the lost test's plain mixture with the likelihood
+        if type(self.sensor_model) is GaussianMixtureSensorModel:
+            log_lik, plain = self.sensor_model.log_likelihoods(self.particles, hypotheses, pixels_per_meter)
+        else:
+            log_lik = self.sensor_model.log_likelihood(self.particles, hypotheses, pixels_per_meter)
+        log_lik = np.asarray(log_lik, dtype=float)
         if self.config.injection > 0:
             ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
-            self._track_lost(hypotheses, ppm)
+            self._track_lost(hypotheses, ppm, plain)
             if self.lost_count >= self.config.lost_updates and self._streak_m >= self.config.reset_travel_m:
                 self._inject(self._agreeing, hypotheses, ppm, log_lik)
                 self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0

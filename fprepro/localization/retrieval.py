@@ -46,9 +46,9 @@ def node_positions(graph) -> tuple[list, np.ndarray]:
     return nodes, xy
 
 
-def node_scans(free: np.ndarray, xy: np.ndarray, beams: int = 360) -> list[Scan]:
-    """Virtual scans (heading 0) at node positions."""
-    return virtual_scans(free, xy, beams)
+def node_scans(free: np.ndarray, xy: np.ndarray, beams: int = 360, clearance_px: np.ndarray | None = None) -> list[Scan]:
+    """Virtual scans (heading 0) at node positions (``clearance_px``: ``clearance(free)``, if at hand)."""
+    return virtual_scans(free, xy, beams, clearance=clearance_px)
 
 
 def farthest_points(pts: np.ndarray, group: np.ndarray, seeds: np.ndarray, samples: int,
@@ -82,19 +82,22 @@ def farthest_points(pts: np.ndarray, group: np.ndarray, seeds: np.ndarray, sampl
 
 
 def node_regions(free: np.ndarray, node_xy: np.ndarray, samples: int, min_clearance_px: float = 2.0,
-                 min_spacing_px: float = 1.0, stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
+                 min_spacing_px: float = 1.0, stride: int = 2,
+                 clearance_px: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Reference points of every node's region: ``(points (R, 2) px, owner node index (R,))``.
 
     A node's region is the free cells with clearance >= ``min_clearance_px`` closer (Euclidean) to it
     than to any other node.  Its references are up to ``samples`` farthest-point samples of the region
     (:func:`farthest_points`), seeded by the node itself (which is not repeated); sampling of a region
     stops when its farthest cell is within ``min_spacing_px`` of a chosen one.  Candidates are the cells
-    on a grid of ``stride`` px (references need not be denser).  Deterministic.
+    on a grid of ``stride`` px (references need not be denser).  Deterministic.  ``clearance_px``:
+    ``clearance(free)``, if the caller has it.
     """
     node_xy = np.asarray(node_xy, float).reshape(-1, 2)
     grid = np.zeros(free.shape, bool)
     grid[::stride, ::stride] = True
-    rows, cols = np.nonzero(grid & free & (clearance(free) >= min_clearance_px))
+    clr = clearance(free) if clearance_px is None else clearance_px
+    rows, cols = np.nonzero(grid & free & (clr >= min_clearance_px))
     if samples <= 0 or rows.size == 0 or len(node_xy) == 0:
         return np.zeros((0, 2)), np.zeros(0, int)
     pts = np.stack([cols + 0.5, rows + 0.5], axis=1)
@@ -117,28 +120,36 @@ def add_node_embeddings(ftg, free: np.ndarray, encoder: SceneEncoder, beams: int
     by ``rotations`` evenly spaced angles (a rotation-averaged descriptor; the query side is unchanged).
     ``region_samples > 0``: every node also gets ``f_region`` ``(m, dim)`` and ``region_xy`` ``(m, 2)`` px,
     the embeddings of virtual scans at :func:`node_regions` (``m <= region_samples``, possibly 0).
+    The virtual scans themselves are kept as ``virtual_scans``: ``{"xy": (1 + m, 2) px, "scans": [...]}``,
+    the node's own (heading 0) first, then its region references', so
+    :func:`~fprepro.localization.sift_pose.add_sift_features` need not cast the same rays again.
     """
     graph = check_ftg(ftg if isinstance(ftg, nx.Graph) else ftg.graph)
     nodes, xy = node_positions(graph)
     if not nodes:
         raise FpreproError("the FTG has no nodes to embed")
-    scans = node_scans(free, xy, beams)
+    clr = clearance(free)
+    scans = node_scans(free, xy, beams, clr)
     emb = np.zeros((len(nodes), encoder.dim), np.float64)
     for k in range(max(1, int(rotations))):
         angle = 2 * np.pi * k / max(1, int(rotations))
         emb += encoder.embed_scans([s.rotated(angle) for s in scans] if k else scans)
     emb = (emb / np.linalg.norm(emb, axis=1, keepdims=True)).astype(np.float32)
-    for n, e in zip(nodes, emb):
-        graph.nodes[n]["f_learn"] = e
+    for n, e, p, scan in zip(nodes, emb, xy, scans):
+        graph.nodes[n].update(f_learn=e, virtual_scans={"xy": p[None].copy(), "scans": [scan]})
         graph.nodes[n].pop("f_region", None)
         graph.nodes[n].pop("region_xy", None)
     if region_samples > 0:
-        ref_xy, owner = node_regions(free, xy, region_samples)
-        ref = encoder.embed_scans(node_scans(free, ref_xy, beams)) if len(ref_xy) else np.zeros((0, encoder.dim))
+        ref_xy, owner = node_regions(free, xy, region_samples, clearance_px=clr)
+        ref_scans = node_scans(free, ref_xy, beams, clr) if len(ref_xy) else []
+        ref = encoder.embed_scans(ref_scans) if len(ref_xy) else np.zeros((0, encoder.dim))
         for i, n in enumerate(nodes):
-            mine = owner == i
-            graph.nodes[n]["f_region"] = np.asarray(ref[mine], np.float32).reshape(-1, encoder.dim)
-            graph.nodes[n]["region_xy"] = ref_xy[mine].reshape(-1, 2)
+            mine = np.flatnonzero(owner == i)
+            d = graph.nodes[n]
+            d.update(f_region=np.asarray(ref[mine], np.float32).reshape(-1, encoder.dim),
+                     region_xy=ref_xy[mine].reshape(-1, 2))
+            d["virtual_scans"] = {"xy": np.vstack([d["virtual_scans"]["xy"], d["region_xy"]]),
+                                  "scans": d["virtual_scans"]["scans"] + [ref_scans[j] for j in mine]}
     return emb
 
 

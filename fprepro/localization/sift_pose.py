@@ -28,26 +28,37 @@ Table I keeps each FTG node's SIFT keypoints ``sift_uv`` and descriptors
 observation's features; :func:`node_candidates` turns retrieved nodes into
 :class:`~fprepro.stages.Candidate` objects carrying them.
 
+Cost (the robot's per-frame budget): :meth:`SiftPoseEstimator.prefetch` computes the observation's
+features on a worker thread (OpenCV releases the GIL) while the caller embeds and ranks it, and
+:class:`FeatureCache` keeps the redrawn reference images of recently retrieved nodes; both change only
+when work is done, never its result.
+
 Determinism: OpenCV's RANSAC point-set registrator draws its samples from a
 local generator with a fixed seed, so a fit is reproducible without touching
 OpenCV's global RNG (``cv2.setRNGSeed`` is not needed and not called).
 """
 from __future__ import annotations
 
+import os
+import threading
+from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Hashable, Sequence
 
 import cv2
 import networkx as nx
 import numpy as np
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.raycast import virtual_scans
+from fprepro.floorplan.io import clearance as clearance_map
+from fprepro.floorplan.raycast import default_max_range, virtual_scans
 from fprepro.geometry import Pose2D, Similarity2D
 from fprepro.scan import Scan, scan_image
 from fprepro.stages import Candidate, PoseHypothesis, check_ftg
 
 MIN_IMAGE_SIZE = 32
+BUILD_THREADS = 4                # add_sift_features' detection threads at most (and at most the CPUs)
 
 
 @dataclass(frozen=True)
@@ -136,12 +147,12 @@ def match_features(a: ScanFeatures, b: ScanFeatures, ratio: float = 0.75) -> tup
     empty = np.zeros((0, 2), np.float32)
     if len(a.descriptors) < 1 or len(b.descriptors) < 2:
         return empty, empty.copy()
-    knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(a.descriptors, b.descriptors, k=2)
-    pairs = np.array([(m[0].queryIdx, m[0].trainIdx, m[0].distance, m[1].distance)
-                      for m in knn if len(m) == 2], float).reshape(-1, 4)
-    keep = pairs[:, 2] < ratio * pairs[:, 3]
-    qi, ti = pairs[keep, 0].astype(int), pairs[keep, 1].astype(int)
-    return a.keypoints[qi], b.keypoints[ti]
+    # the two nearest train descriptors of every query: cv2.BFMatcher(NORM_L2).knnMatch(k=2)'s own
+    # computation (it calls batchDistance), returned as arrays instead of DMatch objects
+    dist, idx = cv2.batchDistance(np.asarray(a.descriptors, np.float32), np.asarray(b.descriptors, np.float32),
+                                  cv2.CV_32F, normType=cv2.NORM_L2, K=2)
+    keep = dist[:, 0].astype(float) < ratio * dist[:, 1].astype(float)
+    return a.keypoints[np.flatnonzero(keep)], b.keypoints[idx[keep, 0]]
 
 
 def image_similarity(pts_obs: np.ndarray, pts_ref: np.ndarray,
@@ -195,14 +206,38 @@ def robot_pose(ref_xy: np.ndarray, h_ref_obs: Similarity2D) -> tuple[Pose2D, flo
 
 # --------------------------------------------------------------------------- the estimator
 
+_POOL: tuple[int, ThreadPoolExecutor] | None = None      # (pid, one worker thread) for prefetches
+
+
+def _worker_pool() -> ThreadPoolExecutor:
+    """The process's prefetch thread (a new one after a fork: threads do not survive it)."""
+    global _POOL
+    if _POOL is None or _POOL[0] != os.getpid():
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="sift-prefetch"))
+    return _POOL[1]
+
+
 class SiftPoseEstimator:
     """The kit's :class:`~fprepro.stages.PoseEstimator`: SIFT + RANSAC + IoU test (III-C.2)."""
 
     def __init__(self, config: SiftConfig = SiftConfig()):
         self.config = config
         self.sift = cv2.SIFT_create()
+        self._worker_sift = None           # the prefetch thread's own detector
+        self._pending = None               # (scan, future) of the last prefetch not yet used
+
+    def prefetch(self, scan: Scan) -> None:
+        """Start :meth:`features` of ``scan`` on a worker thread; the next :meth:`features` call for this
+        very object (``is``) waits for that result instead of computing it (errors are raised there)."""
+        if self._worker_sift is None:
+            self._worker_sift = cv2.SIFT_create()
+        self._pending = (scan, _worker_pool().submit(scan_features, scan, self.config, self._worker_sift))
 
     def features(self, scan: Scan) -> ScanFeatures:
+        pending = self._pending
+        if pending is not None and pending[0] is scan:
+            self._pending = None
+            return pending[1].result()
         return scan_features(scan, self.config, self.sift)
 
     def match(self, obs_feat: ScanFeatures, ref_feat: ScanFeatures) -> tuple[Similarity2D | None, int, float]:
@@ -235,6 +270,46 @@ def _node_xy(graph: nx.Graph, nodes: list) -> np.ndarray:
     return np.array([[graph.nodes[n]["x"], graph.nodes[n]["y"]] for n in nodes], float).reshape(-1, 2)
 
 
+def _detect_all(scans: Sequence[Scan], config: SiftConfig) -> list[ScanFeatures]:
+    """:func:`scan_features` of every scan, on up to :data:`BUILD_THREADS` threads (OpenCV releases the
+    GIL; each thread has its own detector), in order."""
+    local = threading.local()
+
+    def one(scan: Scan) -> ScanFeatures:
+        if not hasattr(local, "sift"):
+            local.sift = cv2.SIFT_create()
+        return scan_features(scan, config, local.sift)
+
+    workers = max(1, min(BUILD_THREADS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                         else (os.cpu_count() or 1), len(scans)))
+    if workers == 1:
+        return [one(s) for s in scans]
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sift-build") as pool:
+        return list(pool.map(one, scans, chunksize=16))
+
+
+def _stored_scans(graph: nx.Graph, nodes: list, free: np.ndarray, beams: int) -> tuple[list, list]:
+    """Every node's virtual scan and its region references' (``region_xy``) scans: the ones
+    :func:`~fprepro.localization.retrieval.add_node_embeddings` kept (``virtual_scans``) where their
+    origins, ``beams`` and range match, the others cast here -- all in one :func:`virtual_scans` call."""
+    max_range = default_max_range(free.shape)
+    origins = [np.vstack([[graph.nodes[n]["x"], graph.nodes[n]["y"]],
+                          np.asarray(graph.nodes[n].get("region_xy", np.zeros((0, 2))), float).reshape(-1, 2)])
+               for n in nodes]
+
+    def kept(node, xy):
+        v = graph.nodes[node].get("virtual_scans")
+        ok = (isinstance(v, dict) and np.array_equal(np.asarray(v.get("xy")), xy) and len(v["scans"]) == len(xy)
+              and all(isinstance(s, Scan) and s.beams == beams and s.max_range == max_range for s in v["scans"]))
+        return list(v["scans"]) if ok else None
+
+    have = [kept(n, xy) for n, xy in zip(nodes, origins)]
+    todo = [xy for xy, h in zip(origins, have) if h is None]
+    cast = iter(virtual_scans(free, np.concatenate(todo), beams, max_range, clearance_map(free)) if todo else [])
+    scans = [h if h is not None else [next(cast) for _ in xy] for xy, h in zip(origins, have)]
+    return [s[0] for s in scans], [s[1:] for s in scans]
+
+
 def add_sift_features(graph: nx.Graph, free: np.ndarray, config: SiftConfig = SiftConfig(),
                       beams: int = 360) -> None:
     """Set Table I's SIFT attributes on every FTG node, from its virtual scan (heading 0):
@@ -243,37 +318,38 @@ def add_sift_features(graph: nx.Graph, free: np.ndarray, config: SiftConfig = Si
     floorplan pixel, ``sift_size`` the image side and ``sift_scan`` the virtual scan itself (kept for the
     IoU test, so no frame casts rays again).  A node with ``region_xy`` (m, 2) (the kit's node regions,
     :func:`fprepro.localization.retrieval.add_node_embeddings`) also gets ``region_sift``: a list of
-    ``(uv, desc, ppu, scan)`` for the virtual scans at those points.
+    ``(uv, desc, ppu, scan)`` for the virtual scans at those points.  Virtual scans that
+    ``add_node_embeddings`` kept are reused; the others are cast in one batch, and the detection runs
+    on several threads (:func:`_detect_all`): the same features as one scan at a time.
     """
     check_ftg(graph)
     nodes = list(graph.nodes)
     if not nodes:
         raise FpreproError("the FTG has no nodes to give SIFT features")
-    sift = cv2.SIFT_create()
-    for n, scan in zip(nodes, virtual_scans(free, _node_xy(graph, nodes), beams)):
-        f = scan_features(scan, config, sift)
+    own, regions = _stored_scans(graph, nodes, free, beams)
+    feats = iter(_detect_all(own + [s for r in regions for s in r], config))
+    for n, scan in zip(nodes, own):
+        f = next(feats)
         graph.nodes[n].update(sift_uv=f.keypoints, sift_desc=f.descriptors, sift_ppu=f.pixels_per_unit,
                               sift_size=int(config.image_size), sift_scan=scan)
         graph.nodes[n].pop("region_sift", None)
-    for n in nodes:
-        rxy = np.asarray(graph.nodes[n].get("region_xy", np.zeros((0, 2))), float).reshape(-1, 2)
-        if len(rxy):
+    for n, scans in zip(nodes, regions):
+        if scans:
             graph.nodes[n]["region_sift"] = [(f.keypoints, f.descriptors, f.pixels_per_unit, s)
-                                             for s in virtual_scans(free, rxy, beams)
-                                             for f in [scan_features(s, config, sift)]]
+                                             for s in scans for f in [next(feats)]]
 
 
-def _reference(graph: nx.Graph, node: Any, ref: int | None, use_regions: bool) -> list[tuple[np.ndarray, tuple]]:
-    """``[(xy, (uv, desc, ppu, scan))]`` of a node's reference ``ref`` (None/-1: the node's own scan; with
-    ``use_regions`` and ``ref`` None also every region reference)."""
+def _reference(graph: nx.Graph, node: Any, ref: int | None, use_regions: bool) -> list[tuple[int, np.ndarray, tuple]]:
+    """``[(r, xy, (uv, desc, ppu, scan))]`` of a node's reference ``ref`` (None/-1: the node's own scan,
+    ``r = -1``; with ``use_regions`` and ``ref`` None also every region reference ``r = 0, 1, ...``)."""
     d = graph.nodes[node]
     if "sift_uv" not in d:
         raise FpreproError(f"FTG node {node!r} has no SIFT features; call add_sift_features first")
-    own = [(np.array([d["x"], d["y"]], float), (d["sift_uv"], d["sift_desc"], d["sift_ppu"], d["sift_scan"]))]
+    own = [(-1, np.array([d["x"], d["y"]], float), (d["sift_uv"], d["sift_desc"], d["sift_ppu"], d["sift_scan"]))]
     if not use_regions:
         return own
     rxy = np.asarray(d.get("region_xy", np.zeros((0, 2))), float).reshape(-1, 2)
-    regions = list(zip(rxy, d.get("region_sift", [])))
+    regions = [(r, xy, f) for r, (xy, f) in enumerate(zip(rxy, d.get("region_sift", [])))]
     if len(regions) != len(rxy):
         raise FpreproError(f"FTG node {node!r} has region_xy but no matching region_sift; "
                            "call add_sift_features after add_node_embeddings")
@@ -286,8 +362,36 @@ def _reference(graph: nx.Graph, node: Any, ref: int | None, use_regions: bool) -
     return [regions[ref]]
 
 
+class FeatureCache:
+    """The ``maxsize`` most recently used reference :class:`ScanFeatures`, by key (least recent dropped)."""
+
+    def __init__(self, maxsize: int = 256):
+        self.maxsize = int(maxsize)
+        self._items: OrderedDict = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def get(self, key: Hashable, make: Callable[[], ScanFeatures]) -> ScanFeatures:
+        """The features under ``key``, made (and kept) by ``make()`` when missing."""
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        value = self._items[key] = make()
+        if len(self._items) > self.maxsize:
+            self._items.popitem(last=False)
+        return value
+
+
+def _stored_features(ref: tuple, config: SiftConfig) -> ScanFeatures:
+    """:class:`ScanFeatures` from a node's stored ``(uv, desc, ppu, scan)``: only the image is redrawn."""
+    uv, desc, ppu, scan = ref
+    img = scan_image(scan, int(config.image_size), pixels_per_unit=float(ppu))
+    return ScanFeatures(img.image, float(ppu), scan.unit, np.asarray(uv, np.float32), np.asarray(desc, np.float32))
+
+
 def node_candidates(graph: nx.Graph, nodes_scores: Sequence[tuple], use_regions: bool = True,
-                    config: SiftConfig = SiftConfig()) -> list[Candidate]:
+                    config: SiftConfig = SiftConfig(), cache: FeatureCache | None = None) -> list[Candidate]:
     """Candidates for retrieved nodes, their SIFT features taken from the node attributes.
 
     ``nodes_scores`` rows are ``(node, score)`` or ``(node, score, reference)``:
@@ -298,7 +402,9 @@ def node_candidates(graph: nx.Graph, nodes_scores: Sequence[tuple], use_regions:
       ``r >= 0`` its region reference ``r`` (ignored without ``use_regions``).
 
     Keypoints, descriptors and virtual scans are the stored ones; only the scan images (for the IoU
-    test) are redrawn.  ``config.image_size`` must be the one the features were computed with.
+    test) are redrawn -- or taken from ``cache`` (a :class:`FeatureCache` the caller keeps for this graph
+    and config; keyed by node and reference), where a recent frame drew them.  ``config.image_size``
+    must be the one the features were computed with.
     """
     rows = []
     for item in nodes_scores:
@@ -311,11 +417,7 @@ def node_candidates(graph: nx.Graph, nodes_scores: Sequence[tuple], use_regions:
         if size != config.image_size:
             raise FpreproError(f"FTG SIFT features were computed at image_size {size}, the estimator uses "
                                f"{config.image_size}; rerun add_sift_features with the estimator's config")
-        rows += [(node, score, xy, f) for xy, f in _reference(graph, node, ref, use_regions)]
-    out = []
-    for node, score, xy, (uv, desc, ppu, scan) in rows:
-        img = scan_image(scan, int(config.image_size), pixels_per_unit=float(ppu))
-        feat = ScanFeatures(img.image, float(ppu), scan.unit, np.asarray(uv, np.float32),
-                            np.asarray(desc, np.float32))
-        out.append(Candidate(node, xy, scan, score, feat))
-    return out
+        rows += [(node, score, xy, f, (node, r)) for r, xy, f in _reference(graph, node, ref, use_regions)]
+    return [Candidate(node, xy, f[3], score, _stored_features(f, config) if cache is None else
+                      cache.get(key, lambda f=f: _stored_features(f, config)))
+            for node, score, xy, f, key in rows]
