@@ -9,7 +9,7 @@ from fprepro.geometry import Pose2D
 from fprepro.geometry import compose_pose
 from fprepro.sensors import LidarSpec
 from fprepro.sim.config import OdometryNoise, floorplan_for, load_environment
-from fprepro.sim.lidar import BACKENDS, MAX_BATCH, Lidar, cast_batch
+from fprepro.sim.lidar import BACKENDS, MAX_BATCH, Lidar, cast_batch, world_caster
 from fprepro.sim.robot import Robot, sample_odometry
 from fprepro.sim.simulation import scene_simulation
 from fprepro.sim.world import ClutterPiece, build_world, configuration_space, place_clutter, wall_segments
@@ -96,8 +96,8 @@ def test_embree_and_pybullet_give_the_same_ranges(scene):
             pose = Pose2D(x * s, y * s, 0.3)
             start, _ = lidar.world_rays(pose, env.robot.sensor_height)
             d = lidar.rotated(pose)
-            te = sim.world.caster("embree").cast(start, d, length)
-            tb = sim.world.caster("pybullet").cast(start, d, length)
+            te = world_caster(sim.world, "embree").cast(start, d, length)
+            tb = world_caster(sim.world, "pybullet").cast(start, d, length)
             same = (np.isinf(te) & np.isinf(tb)) | (np.abs(te - tb) <= 1e-3)
             rays += te.size
             if not same.all():

@@ -48,7 +48,9 @@ def per_ray(cloud, spec) -> np.ndarray:
 
 def lidar_frames(scene: str, poses: int) -> dict:
     """Both backends from the same seeded free poses, alternated: medians (ms) and the largest difference."""
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.geometry import pose_pixels_to_meters
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.sim.simulation import sample_free_poses, scene_simulation
     t = {"embree": [], "pybullet": []}
     compared = differ = 0
@@ -72,9 +74,12 @@ def lidar_frames(scene: str, poses: int) -> dict:
 
 
 def record_fps(scene: str, frames: int) -> float:
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from dataclasses import replace
 
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.eval.localization import scene_route
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.eval.recording import record_route
     spec = replace(scene_route(scene, "full"), max_frames=frames)
     t0 = time.perf_counter()
@@ -84,7 +89,9 @@ def record_fps(scene: str, frames: int) -> float:
 
 def nav_steps(scene: str, frames: int, pose: str) -> tuple[float, int]:
     """Median closed-loop step (ms) of ours on the scene's first navigation route, and the steps timed."""
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.eval.navigation import run_episodes
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.sim.config import load_environment
     env = load_environment()
     stamps: list = []
@@ -94,10 +101,14 @@ def nav_steps(scene: str, frames: int, pose: str) -> tuple[float, int]:
 
 
 def run(args) -> dict:
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     import torch
 
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.errors import FpreproError
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.memory import keep_freed_memory
+    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
     from fprepro.sim.config import load_environment
     if args.frames < 20 or args.poses < 2 or args.record_frames < 20:
         raise FpreproError(f"--frames and --record-frames must be at least 20 and --poses at least 2, got "

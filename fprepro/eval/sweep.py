@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from fprepro.errors import FpreproError
-from fprepro.eval.localization import TABLE2_ROWS, SceneSetup, run_method, scene_route
+from fprepro.eval.localization import PROFILE_FRAMES, TABLE2_ROWS, SceneSetup, run_method, scene_route
 from fprepro.eval.navigation import PROFILE_SCENES, TABLE3_ROWS, RouteResult, run_episodes, scene_routes
 from fprepro.eval.recording import record_route
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
@@ -255,7 +255,6 @@ SETUP_SECONDS_PER_FRAME = 0.025
 
 def expected_seconds(task: EpisodeTask, env: Environment) -> float:
     """A rough a-priori cost of ``task`` (see above), to run the longest tasks first."""
-    from fprepro.eval.localization import PROFILE_FRAMES
     if task.experiment == "table3":
         _, _, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
         metres = sum(float(np.hypot(g[0] - s[0], g[1] - s[1])) * env.scene(task.scene).true_meters_per_pixel
@@ -269,7 +268,6 @@ def expected_seconds(task: EpisodeTask, env: Environment) -> float:
 
 def setup_seconds(key: tuple) -> float:
     """Expected cost of a localization set-up (its recording and per-frame fits)."""
-    from fprepro.eval.localization import PROFILE_FRAMES
     return PROFILE_FRAMES[key[1]] * SETUP_SECONDS_PER_FRAME
 
 

@@ -29,7 +29,9 @@ from typing import Protocol
 
 import numpy as np
 import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
 
+from fprepro.console import quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D
 from fprepro.sensors import LidarSpec, PointCloud
@@ -82,9 +84,9 @@ class BulletCaster:
     becomes metres on a ray grazing a table top."""
 
     def __init__(self, vertices: np.ndarray, triangles: np.ndarray, threads: int = 2):
-        from fprepro.sim.world import new_client          # world imports this module
         self.threads = threads
-        self.client = new_client()
+        with quiet_fds(stdout=True, stderr=False):
+            self.client = BulletClient(connection_mode=pb.DIRECT)
         col = self.client.createCollisionShape(pb.GEOM_MESH, vertices=np.asarray(vertices, float).tolist(),
                                                indices=np.asarray(triangles, np.int32).ravel().tolist(),
                                                flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
@@ -116,6 +118,14 @@ class EmbreeCaster:
         t = self.scene.run(np.ascontiguousarray(origins, np.float32), np.ascontiguousarray(directions, np.float32),
                            dists=np.full(origins.shape[0], limit), query="DISTANCE")   # tfar, written in place
         return np.where(t < limit, t.astype(np.float64), np.inf)       # a miss keeps its limit
+
+
+def world_caster(world, backend: str, threads: int = 2) -> RayCaster:
+    """A :class:`fprepro.sim.world.World`'s caster of ``backend``, built on first use and kept in
+    ``world.casters`` (closed with the world)."""
+    if backend not in world.casters:
+        world.casters[backend] = make_caster(backend, world, threads)
+    return world.casters[backend]
 
 
 def make_caster(backend: str, world, threads: int = 2) -> RayCaster:
@@ -161,7 +171,7 @@ class Lidar:
         :class:`~fprepro.sim.world.World`, cast by ``backend`` (default ``[lidar] backend``)."""
         d = self.rotated(pose)
         start = np.array([pose.x, pose.y, height]) + self.spec.min_range * d
-        t = world.caster(backend or self.spec.backend, self.spec.threads).cast(start, d, self.spec.max_range - self.spec.min_range)
+        t = world_caster(world, backend or self.spec.backend, self.spec.threads).cast(start, d, self.spec.max_range - self.spec.min_range)
         hit = np.isfinite(t)
         r = self.spec.min_range + t[hit]
         if noise and self.spec.range_noise_sigma > 0:

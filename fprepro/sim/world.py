@@ -287,7 +287,7 @@ class World:
     ceiling_body: int | None
     triangles: int
     mesh: tuple[np.ndarray, np.ndarray] = field(repr=False, default=None)   # every surface a ray can hit
-    _casters: dict = field(repr=False, default_factory=dict)
+    casters: dict = field(repr=False, default_factory=dict)   # the LiDAR's ray casters by backend (sim.lidar)
 
     @property
     def obstacle_bodies(self) -> list[int]:
@@ -304,17 +304,10 @@ class World:
         """The floorplan's free mask minus clutter footprints (pixels), the simulator's truth."""
         return self.plan.free & ~clutter_mask(self.clutter, self.meters_per_pixel, self.plan.shape)
 
-    def caster(self, backend: str, threads: int = 2):
-        """The world's ray caster for a LiDAR ``backend`` (:mod:`fprepro.sim.lidar`), built once."""
-        if backend not in self._casters:
-            from fprepro.sim.lidar import make_caster       # lidar imports this module
-            self._casters[backend] = make_caster(backend, self, threads)
-        return self._casters[backend]
-
     def close(self) -> None:
-        for caster in self._casters.values():
+        for caster in self.casters.values():
             getattr(caster, "close", lambda: None)()
-        self._casters.clear()
+        self.casters.clear()
         try:
             self.client.disconnect()
         except pb.error:
