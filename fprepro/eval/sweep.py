@@ -23,7 +23,9 @@ per-frame fits it has built (:class:`SetupCache`) for the next task of the same 
 from __future__ import annotations
 
 import csv
+import hashlib
 import os
+import pickle
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +42,7 @@ from fprepro.localization.amcl import AmclConfig
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import PreparedFloorplan
 from fprepro.memory import keep_freed_memory
-from fprepro.paths import REPO, config_hash, kit_version, results_dir
+from fprepro.paths import REPO, cache_dir, config_hash, kit_version, results_dir
 from fprepro.sim.config import Environment, load_environment
 
 from fprepro.eval.experiment_names import EXPERIMENTS
@@ -154,19 +156,49 @@ class SetupCache:
         return interpret(plan, self.interpreter) if self.interpreter is not None else interpret(plan)
 
     def prepared_floorplan(self, source: str) -> PreparedFloorplan:
-        """A plan's prepared floorplan (FTG, node embeddings, SIFT features), built once per source."""
+        """A plan's prepared floorplan (FTG, node embeddings, SIFT features), built once per source (and, for
+        the kit's own stages, once per version of the kit on disk: every notebook is a process of its own)."""
         if source not in self.prepared:
             plan = open_floorplan(source, base=REPO)
-            self.prepared[source] = PreparedFloorplan.build(plan, self.encoder, interpretation=self.interpretation(plan))
+            def build():
+                return PreparedFloorplan.build(plan, self.encoder, interpretation=self.interpretation(plan))
+            key = {"kind": "prepared-v1", "source": source, "plan": _plan_digest(plan)}
+            self.prepared[source] = self._on_disk("prepared", key, build)
         return self.prepared[source]
 
     def setup(self, scene: str, profile: str, seed: int, kidnap_at_s: float | None = None) -> SceneSetup:
+        """A scene's recording, prepared floorplan and ours' per-frame fits (computed with the set-up; on
+        disk like the prepared floorplan)."""
         key = (scene, profile, seed, kidnap_at_s)
         if key not in self.setups:
             spec = scene_route(scene, profile, seed, self.env, kidnap_at_s=kidnap_at_s)
             prepared = self.prepared_floorplan(spec.source)
-            self.setups[key] = SceneSetup(record_route(spec, self.env), prepared.plan, prepared)
+            setup = SceneSetup(record_route(spec, self.env), prepared.plan, prepared)
+            fits = {"kind": "fits-v1", "recording": setup.rec.key, "plan": _plan_digest(prepared.plan)}
+            setup._hypotheses = self._on_disk("fits", fits, lambda: setup.hypotheses(self.encoder))
+            self.setups[key] = setup
         return self.setups[key]
+
+    def _on_disk(self, kind: str, key: dict, build):
+        """``build()``, kept under ``FPREPRO_CACHE/<kind>/`` by ``key`` and the kit's version when the stages
+        are the kit's own (a swapped stage is never cached: its code is not in the key)."""
+        if self.signature():
+            return build()
+        path = cache_dir(kind) / f"{config_hash({**key, 'kit': kit_version()})}.pkl"
+        if path.exists():
+            with open(path, "rb") as f:
+                return pickle.load(f)
+        value = build()
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
+        tmp.replace(path)
+        return value
+
+
+def _plan_digest(plan) -> str:
+    """A plan's content (free mask and shape), so an edited image is never served a stale cache entry."""
+    return hashlib.sha256(np.packbits(plan.free).tobytes() + repr(plan.free.shape).encode()).hexdigest()[:16]
 
 
 def _localization_row(task: EpisodeTask, cache: SetupCache) -> dict:
