@@ -199,11 +199,11 @@ def to_odom(cloud: PointCloud, odom: Pose2D) -> np.ndarray:
 
 
 def inside_box(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray, closed: bool = False) -> np.ndarray:
-    """Whether each point ``(N, 3)`` lies in the box ``[lo, hi)`` (``closed``: ``[lo, hi]``), column by column
-    (a reduction over rows of three is numpy's slow case)."""
+    """Whether each point ``(N, d)`` lies in the box ``[lo, hi)`` (``closed``: ``[lo, hi]``), column by column
+    (a reduction over rows of two or three is numpy's slow case)."""
     below_hi = np.less_equal if closed else np.less
     ok = (pts[:, 0] >= lo[0]) & below_hi(pts[:, 0], hi[0])
-    for k in (1, 2):
+    for k in range(1, pts.shape[1]):
         ok &= (pts[:, k] >= lo[k]) & below_hi(pts[:, k], hi[k])
     return ok
 
