@@ -1,0 +1,14 @@
+"""Test order for ``pytest -n 2`` (``bash run.sh test``): the longest tests first, so that the two workers
+finish together (longest processing time first) instead of one waiting on a notebook started last."""
+
+SLOW_FIRST = ("test_notebook_runs[06_", "test_notebook_runs[09_", "test_notebook_runs[04_",
+              "test_notebook_runs[10_", "test_notebook_runs[08_", "test_sweep_on_dask_equals_the_serial_run",
+              "test_localize_cli_contract")
+
+
+def _rank(item) -> int:
+    return next((i for i, name in enumerate(SLOW_FIRST) if item.name.startswith(name)), len(SLOW_FIRST))
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=_rank)          # stable: the rest keep their order
