@@ -36,6 +36,9 @@ class RobotSpec:
     max_step: float = 0.05
 
 
+LIDAR_BACKENDS = ("embree", "pybullet")      # the simulator's ray engines (fprepro.sim.lidar)
+
+
 @dataclass(frozen=True)
 class LidarSpec:
     """A multi-ring spinning LiDAR (VLP-16-like by default)."""

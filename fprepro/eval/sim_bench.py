@@ -23,8 +23,14 @@ Targets (issue "simulated experience ten times cheaper"): ``lidar_speedup`` >= 1
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
+
+from fprepro.errors import FpreproError
+from fprepro.geometry import pose_pixels_to_meters
+from fprepro.memory import keep_freed_memory
+from fprepro.sim.config import load_environment
 
 TARGETS = {"lidar_speedup": (">=", 10.0), "record_realtime_factor": (">=", 20.0), "nav_step_ms": ("<=", 20.0),
            "realtime_factor": (">=", 5.0)}
@@ -47,10 +53,8 @@ def per_ray(cloud, spec) -> np.ndarray:
 
 
 def lidar_frames(scene: str, poses: int) -> dict:
-    """Both backends from the same seeded free poses, alternated: medians (ms) and the largest difference."""
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    from fprepro.geometry import pose_pixels_to_meters
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
+    """Both backends from the same seeded free poses, alternated: medians (ms) and the rays that differ."""
+    # pybullet: loaded only when this benchmark runs
     from fprepro.sim.simulation import sample_free_poses, scene_simulation
     t = {"embree": [], "pybullet": []}
     compared = differ = 0
@@ -74,13 +78,9 @@ def lidar_frames(scene: str, poses: int) -> dict:
 
 
 def record_fps(scene: str, frames: int) -> float:
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    from dataclasses import replace
-
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
+    # the evaluator and pybullet: loaded only when this benchmark runs
     from fprepro.eval.localization import scene_route
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    from fprepro.eval.recording import record_route
+    from fprepro.eval.recording import record_route  # (as above)
     spec = replace(scene_route(scene, "full"), max_frames=frames)
     t0 = time.perf_counter()
     rec = record_route(spec, cache=False)
@@ -89,10 +89,8 @@ def record_fps(scene: str, frames: int) -> float:
 
 def nav_steps(scene: str, frames: int, pose: str) -> tuple[float, int]:
     """Median closed-loop step (ms) of ours on the scene's first navigation route, and the steps timed."""
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
+    # torch and pybullet: loaded only when this benchmark runs
     from fprepro.eval.navigation import run_episodes
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    from fprepro.sim.config import load_environment
     env = load_environment()
     stamps: list = []
     run_episodes(scene, "ours", list(env.scene(scene).nav_routes[:1]), 0, env, pose=pose, step_times=stamps)
@@ -101,15 +99,7 @@ def nav_steps(scene: str, frames: int, pose: str) -> tuple[float, int]:
 
 
 def run(args) -> dict:
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    import torch
-
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    from fprepro.errors import FpreproError
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    from fprepro.memory import keep_freed_memory
-    # heavy (pybullet, torch, the evaluator): loaded only when this benchmark runs
-    from fprepro.sim.config import load_environment
+    import torch  # only when this benchmark runs
     if args.frames < 20 or args.poses < 2 or args.record_frames < 20:
         raise FpreproError(f"--frames and --record-frames must be at least 20 and --poses at least 2, got "
                            f"{args.frames}, {args.record_frames}, {args.poses}")
@@ -118,7 +108,8 @@ def run(args) -> dict:
         raise FpreproError(f"scene {args.scene} needs a route and nav_routes in scenes.toml for this benchmark")
     torch.set_num_threads(2)
     keep_freed_memory()
-    out = {"scene": args.scene, "frames": args.frames, "record_frames": args.record_frames, "poses": args.poses, **lidar_frames(args.scene, args.poses)}
+    out = {"scene": args.scene, "frames": args.frames, "record_frames": args.record_frames, "poses": args.poses,
+           **lidar_frames(args.scene, args.poses)}
     out["lidar_speedup"] = out["lidar_reference_ms"] / out["lidar_embree_ms"]
     out["record_fps"] = record_fps(args.scene, args.record_frames)
     out["record_realtime_factor"] = out["record_fps"] / env.lidar.rate_hz

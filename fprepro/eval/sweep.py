@@ -207,7 +207,7 @@ def _localization_row(task: EpisodeTask, cache: SetupCache) -> dict:
         _, method, s, variant, _ = next(r for r in TABLE2_ROWS if r[0] == task.row)
         ep = run_method(setup, method, s, cache.encoder, task.seed, variant=variant or "kit")
     elif task.experiment == "scale":
-        ep = run_method(setup, "ours" if task.row == "ours" else "amcl", task.param, cache.encoder, task.seed)
+        ep = run_method(setup, _replay_method(task), task.param, cache.encoder, task.seed)
     else:
         method, amcl = KIDNAP_METHODS[task.row]
         ep = run_method(setup, method, 1.0, cache.encoder, task.seed, amcl=amcl)
@@ -292,10 +292,16 @@ def expected_seconds(task: EpisodeTask, env: Environment) -> float:
         metres = sum(float(np.hypot(g[0] - s[0], g[1] - s[1])) * env.scene(task.scene).true_meters_per_pixel
                      for s, g in scene_routes(task.scene, task.profile, env))
         return NAV_SETUP_S + metres * NAV_SECONDS_PER_M * (NAV_ESTIMATED_FACTOR if pose == "estimated" else 1.0)
-    method = ("ours" if task.row == "ours" else "amcl") if task.experiment == "scale" else \
-        KIDNAP_METHODS[task.row][0] if task.experiment == "kidnap" else next(r[1] for r in TABLE2_ROWS
-                                                                            if r[0] == task.row)
-    return PROFILE_FRAMES[task.profile] * REPLAY_SECONDS_PER_FRAME.get(method, 0.003)
+    return PROFILE_FRAMES[task.profile] * REPLAY_SECONDS_PER_FRAME.get(_replay_method(task), 0.003)
+
+
+def _replay_method(task: EpisodeTask) -> str:
+    """The localization method a replay task runs (``ours``, ``amcl``, ``li``, ``amcl-clean``)."""
+    if task.experiment == "scale":
+        return "ours" if task.row == "ours" else "amcl"
+    if task.experiment == "kidnap":
+        return KIDNAP_METHODS[task.row][0]
+    return next(r[1] for r in TABLE2_ROWS if r[0] == task.row)
 
 
 def setup_seconds(key: tuple) -> float:
@@ -331,9 +337,7 @@ def _worker_setup(key: tuple, prepared: PreparedFloorplan) -> SceneSetup:
     replay it depend on it, so the scheduler runs them where it already is."""
     cache = _worker_cache()
     cache.prepared.setdefault(_source(key, cache), prepared)
-    setup = cache.setup(*key)
-    setup.hypotheses(cache.encoder)
-    return setup
+    return cache.setup(*key)            # with its per-frame fits
 
 
 def _source(key: tuple, cache: SetupCache) -> str:

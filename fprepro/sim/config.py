@@ -22,7 +22,7 @@ from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, check_scale
 from fprepro.paths import ENVIRONMENT, REPO
 from fprepro.navigation.mppi import MppiConfig
-from fprepro.sensors import LidarSpec, NavigationSpec, PerceptionSpec, RobotSpec
+from fprepro.sensors import LIDAR_BACKENDS, LidarSpec, NavigationSpec, PerceptionSpec, RobotSpec
 
 
 @dataclass(frozen=True)
@@ -216,8 +216,8 @@ def check_environment(env: Environment) -> None:
         raise FpreproError(f"robot.toml: inconsistent robot {r}")
     if l.rings < 1 or l.azimuth_steps < 8 or l.max_range <= l.min_range or l.range_noise_sigma < 0:
         raise FpreproError(f"robot.toml: inconsistent lidar {l}")
-    if l.backend not in ("embree", "pybullet"):
-        raise FpreproError(f"robot.toml [lidar] backend = {l.backend!r}; use \"embree\" or \"pybullet\"")
+    if l.backend not in LIDAR_BACKENDS:
+        raise FpreproError(f"robot.toml [lidar] backend = {l.backend!r}; use one of {', '.join(LIDAR_BACKENDS)}")
     if not env.default_clutter.kinds:
         raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
     n = env.navigation

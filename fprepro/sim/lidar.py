@@ -29,15 +29,13 @@ from typing import Protocol
 
 import numpy as np
 import pybullet as pb
-from pybullet_utils.bullet_client import BulletClient
-
-from fprepro.console import quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D
-from fprepro.sensors import LidarSpec, PointCloud
+from fprepro.sensors import LIDAR_BACKENDS, LidarSpec, PointCloud
+from fprepro.sim.world import concave_mesh_body, new_client
 
 MAX_BATCH = pb.MAX_RAY_INTERSECTION_BATCH_SIZE - 1
-BACKENDS = ("embree", "pybullet")
+BACKENDS = LIDAR_BACKENDS
 
 
 def ray_directions(spec: LidarSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,12 +83,8 @@ class BulletCaster:
 
     def __init__(self, vertices: np.ndarray, triangles: np.ndarray, threads: int = 2):
         self.threads = threads
-        with quiet_fds(stdout=True, stderr=False):
-            self.client = BulletClient(connection_mode=pb.DIRECT)
-        col = self.client.createCollisionShape(pb.GEOM_MESH, vertices=np.asarray(vertices, float).tolist(),
-                                               indices=np.asarray(triangles, np.int32).ravel().tolist(),
-                                               flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
-        self.client.createMultiBody(0, col)
+        self.client = new_client()
+        concave_mesh_body(self.client, vertices, triangles)
 
     def cast(self, origins: np.ndarray, directions: np.ndarray, length: float) -> np.ndarray:
         frac, body = cast_batch(self.client, origins, origins + length * directions, self.threads)
@@ -140,7 +134,7 @@ def make_caster(backend: str, world, threads: int = 2) -> RayCaster:
 
 @dataclass
 class Lidar:
-    """A spinning LiDAR; ``scan(client, pose, height)`` casts one frame."""
+    """A spinning LiDAR; ``scan(world, pose, height)`` casts one frame."""
 
     spec: LidarSpec
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
@@ -171,7 +165,8 @@ class Lidar:
         :class:`~fprepro.sim.world.World`, cast by ``backend`` (default ``[lidar] backend``)."""
         d = self.rotated(pose)
         start = np.array([pose.x, pose.y, height]) + self.spec.min_range * d
-        t = world_caster(world, backend or self.spec.backend, self.spec.threads).cast(start, d, self.spec.max_range - self.spec.min_range)
+        caster = world_caster(world, backend or self.spec.backend, self.spec.threads)
+        t = caster.cast(start, d, self.spec.max_range - self.spec.min_range)
         hit = np.isfinite(t)
         r = self.spec.min_range + t[hit]
         if noise and self.spec.range_noise_sigma > 0:

@@ -349,6 +349,14 @@ def merged_mesh(*parts: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.n
     return np.concatenate(verts), np.concatenate(tris).astype(np.int32)
 
 
+def concave_mesh_body(client: BulletClient, vertices: np.ndarray, triangles: np.ndarray, visual: int = -1) -> int:
+    """A static body of one concave triangle mesh (metres): the walls, or the LiDAR reference's whole world."""
+    col = client.createCollisionShape(pb.GEOM_MESH, vertices=np.asarray(vertices, float).tolist(),
+                                      indices=np.asarray(triangles, np.int32).ravel().tolist(),
+                                      flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
+    return client.createMultiBody(0, col, visual)
+
+
 def _box(client: BulletClient, lo, hi, rgba=None) -> int:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     half = ((hi - lo) / 2).tolist()
@@ -381,9 +389,7 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
     client = new_client()
     verts, tris = wall_mesh(pixels_to_meters(wall_segments(plan.free).reshape(-1, 2), s).reshape(-1, 4),
                             wall_height)
-    col = client.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
-                                      flags=pb.GEOM_FORCE_CONCAVE_TRIMESH)
-    walls = client.createMultiBody(0, col, _wall_visual(client, plan.free, s, wall_height))
+    walls = concave_mesh_body(client, verts, tris, _wall_visual(client, plan.free, s, wall_height))
     w, h = plan.shape[1] * s, plan.shape[0] * s
     slabs = [((-1, -1, -FLOOR_THICKNESS), (w + 1, h + 1, 0))]
     if ceiling:
