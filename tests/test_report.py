@@ -21,6 +21,14 @@ def test_a_cell_shows_the_kit_the_paper_and_the_difference():
     assert rows[2][1] == "1.000"                     # no paper value for the kit's own row: the value alone
 
 
+def test_a_cell_of_several_seeds_shows_its_std():
+    table = _table3()
+    table["seeds"] = 3
+    table["rows"]["SLAM"]["hm3d_1"] = {"sr": 1.0, "spl": 0.9, "spl_first": 0.8, "spl_std": 0.05}
+    rows = comparison("table3", table, json.loads((DATA / "paper_table3.json").read_text()))
+    assert rows[1][2] == "0.900 ± 0.050 (0.960, -0.060)" and rows[1][1] == "1.000 (1.000, +0.000)"
+
+
 def test_the_index_page_has_both_tables_every_figure_and_says_its_profile(tmp_path):
     (tmp_path / "tables").mkdir()
     (tmp_path / "figures").mkdir()

@@ -1,13 +1,19 @@
 """The paper's claims about Table II and Table III, checked on the kit's tables (paper IV-B.2, IV-C).
 
-Each :class:`Claim` says what the paper claims, whether the kit's table bears it out, and the kit's
-numbers behind the verdict; :func:`discussion` writes the notebook's discussion from the tables alone, so
+Each :class:`Claim` says what the paper claims, the kit's verdict -- ``holds``, ``tie`` or ``fails`` -- and
+the kit's numbers behind it; :func:`discussion` writes the notebook's discussion from the tables alone, so
 no number in it is typed by hand.  ``asserted`` marks the claims notebook 09 asserts: those the kit is
-built to reproduce.  The others are reported, held or not, with the reason where the kit knows it.
+built to reproduce.  The others are reported, whichever way they fall.
+
+An ordering is judged with its spread (:func:`ordering`): every table cell is a mean over seeds with its
+std, and "a beats b" holds only when a is better by more than the larger of the two stds; a difference
+within it is a tie, not a win.  With one seed the stds are zero and only equal values tie.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+VERDICTS = ("holds", "tie", "fails")
 
 AMCL = {s: f"AMCL (s={s})" for s in ("1.0", "0.5", "2.0")}
 LI = {s: f"Li et al. (s={s})" for s in ("0.5", "2.0")}
@@ -18,70 +24,105 @@ OURS_NAV, F_NODE, GRID, SLAM = "Ours (F + W Node)", "F Node Only", "Floorplan Gr
 
 
 @dataclass(frozen=True)
+class Cell:
+    """One table cell: the mean over seeds and its std."""
+    mean: float
+    std: float = 0.0
+
+    def __str__(self) -> str:
+        return f"{self.mean:.3f}" + (f" ± {self.std:.3f}" if self.std > 0 else "")
+
+
+@dataclass(frozen=True)
 class Claim:
     table: str
     paper: str          # what the paper claims
-    holds: bool         # whether the kit's table bears it out
+    verdict: str        # holds | tie | fails (:data:`VERDICTS`)
     kit: str            # the kit's numbers behind the verdict
-    asserted: bool      # notebook 09 asserts it
+    asserted: bool      # notebook 09 asserts it (a tie does not pass an asserted claim)
+
+    @property
+    def holds(self) -> bool:
+        return self.verdict == "holds"
+
+
+def ordering(better: Cell, worse: Cell, lower_is_better: bool) -> str:
+    """``holds`` when ``better`` beats ``worse`` by more than the larger std of the two, ``tie`` when the
+    difference is within it, ``fails`` otherwise."""
+    margin = (worse.mean - better.mean) if lower_is_better else (better.mean - worse.mean)
+    spread = max(better.std, worse.std)
+    if abs(margin) <= spread or margin == 0:
+        return "tie"
+    return "holds" if margin > 0 else "fails"
+
+
+def best_of(row: str, cells: dict, lower_is_better: bool) -> str:
+    """``row`` against every other row of ``cells``: the worst of its pairwise orderings."""
+    verdicts = [ordering(cells[row], cells[r], lower_is_better) for r in cells if r != row]
+    return max(verdicts, key=VERDICTS.index) if verdicts else "holds"
+
+
+def _cells(table: dict, key: str) -> dict:
+    return {row: Cell(v["average"][key], v["average"].get(key.replace("_m", "") + "_std", 0.0))
+            for row, v in table["rows"].items()}
 
 
 def _ate(t2: dict) -> dict:
-    return {row: v["average"]["ate_m"] for row, v in t2["rows"].items()}
+    return _cells(t2, "ate_m")
 
 
 def table2_claims(t2: dict) -> list[Claim]:
     a = _ate(t2)
-    wrong = min(a[AMCL["0.5"]], a[AMCL["2.0"]])
-    best = min((r for r in a if r != DIAGNOSTIC), key=a.get)
+    wrong = min((a[AMCL["0.5"]], a[AMCL["2.0"]]), key=lambda c: c.mean)
+    rows = {r: c for r, c in a.items() if r != DIAGNOSTIC}
+    best = min(rows, key=lambda r: rows[r].mean)
+    ours = max((a[OURS_KIT], a[OURS_PAPER]), key=lambda c: c.mean)
+    li_best = min((a[LI[s]] for s in LI), key=lambda c: c.mean)
+    li_vs_amcl = [ordering(a[LI[s]], a[AMCL[s]], True) for s in LI]
     return [
-        Claim("II", "AMCL with the true scale (s=1.0) has the lowest ATE of all rows", best == AMCL["1.0"],
-              f"lowest: {best} {a[best]:.3f} m; AMCL (s=1.0) {a[AMCL['1.0']]:.3f} m", False),
-        Claim("II", "AMCL is best at the true scale: s=1.0 beats s=0.5 and s=2.0", a[AMCL["1.0"]] < wrong,
-              f"s=1.0 {a[AMCL['1.0']]:.3f} m; s=0.5 {a[AMCL['0.5']]:.3f} m; s=2.0 {a[AMCL['2.0']]:.3f} m", True),
+        Claim("II", "AMCL with the true scale (s=1.0) has the lowest ATE of all rows", best_of(AMCL["1.0"], rows, True),
+              f"lowest: {best} {a[best]} m; AMCL (s=1.0) {a[AMCL['1.0']]} m", False),
+        Claim("II", "AMCL is best at the true scale: s=1.0 beats s=0.5 and s=2.0", ordering(a[AMCL["1.0"]], wrong, True),
+              f"s=1.0 {a[AMCL['1.0']]} m; s=0.5 {a[AMCL['0.5']]} m; s=2.0 {a[AMCL['2.0']]} m", True),
         Claim("II", "ours, never told the scale, beats AMCL on a wrongly scaled map (s=0.5, 2.0)",
-              max(a[OURS_KIT], a[OURS_PAPER]) < wrong,
-              f"ours {a[OURS_PAPER]:.3f} m (paper's filter), {a[OURS_KIT]:.3f} m (kit's); scaleless AMCL at best "
-              f"{wrong:.3f} m", True),
+              ordering(ours, wrong, True),
+              f"ours {a[OURS_PAPER]} m (paper's filter), {a[OURS_KIT]} m (kit's); scaleless AMCL at best {wrong} m", True),
         Claim("II", "Li et al.'s junction resets improve on AMCL at the same wrong scale",
-              all(a[LI[s]] < a[AMCL[s]] for s in LI),
-              "; ".join(f"s={s}: Li {a[LI[s]]:.3f} m, AMCL {a[AMCL[s]]:.3f} m" for s in LI), False),
-        Claim("II", "ours beats Li et al.", a[OURS_PAPER] < min(a[LI[s]] for s in LI),
-              f"ours {a[OURS_PAPER]:.3f} m; Li et al. at best {min(a[LI[s]] for s in LI):.3f} m", False),
+              max(li_vs_amcl, key=VERDICTS.index),
+              "; ".join(f"s={s}: Li {a[LI[s]]} m, AMCL {a[AMCL[s]]} m" for s in LI), False),
+        Claim("II", "ours beats Li et al.", ordering(a[OURS_PAPER], li_best, True),
+              f"ours {a[OURS_PAPER]} m; Li et al. at best {li_best} m", False),
     ]
 
 
-def _nav(t3: dict, key: str) -> dict:
-    return {row: v["average"][key] for row, v in t3["rows"].items()}
-
-
 def table3_claims(t3: dict) -> list[Claim]:
-    sr, spl, first = _nav(t3, "sr"), _nav(t3, "spl"), _nav(t3, "spl_first")
+    sr, spl, first = _cells(t3, "sr"), _cells(t3, "spl"), _cells(t3, "spl_first")
     paper_rows = (SLAM, GRID, F_NODE, OURS_NAV)
+
+    def listed(cells: dict) -> str:
+        return ", ".join(f"{r} {cells[r]}" for r in paper_rows)
+
     return [
-        Claim("III", "ours (F + W Node) reaches every goal: SR 1.00", sr[OURS_NAV] == 1.0, f"SR {sr[OURS_NAV]:.2f}", True),
-        # reported, not asserted: it held at one seed of the full profile only as a three-way tie at 0.96, and
-        # at three seeds SLAM (0.96) falls below F Node Only (0.97): every graph method of the kit follows the
-        # GVD polylines between nodes, and the kit keeps only routes drivable with room to spare, the routes
-        # where a floorplan-only planner fails in the paper (the fidelity issue's paper variants test this)
-        Claim("III", "F Node Only has the lowest SR", sr[F_NODE] <= min(sr[r] for r in paper_rows),
-              ", ".join(f"{r} {sr[r]:.2f}" for r in paper_rows), False),
-        Claim("III", "ours has the highest SPL", spl[OURS_NAV] >= max(spl[r] for r in paper_rows),
-              ", ".join(f"{r} {spl[r]:.2f}" for r in paper_rows), False),
-        Claim("III", "SLAM's first route is less efficient than ours (SPL_first)", first[SLAM] < first[OURS_NAV],
-              f"SLAM {first[SLAM]:.2f}, ours {first[OURS_NAV]:.2f}", False),
+        Claim("III", "ours (F + W Node) reaches every goal: SR 1.00", "holds" if sr[OURS_NAV].mean == 1.0 else "fails",
+              f"SR {sr[OURS_NAV]}", True),
+        Claim("III", "F Node Only has the lowest SR", best_of(F_NODE, {r: sr[r] for r in paper_rows}, True), listed(sr), False),
+        Claim("III", "ours has the highest SPL", best_of(OURS_NAV, {r: spl[r] for r in paper_rows}, False), listed(spl),
+              False),
+        Claim("III", "SLAM's first route is less efficient than ours (SPL_first)", ordering(first[OURS_NAV], first[SLAM], False),
+              f"SLAM {first[SLAM]}, ours {first[OURS_NAV]}", False),
     ]
 
 
 def _verdicts(claims: list[Claim]) -> str:
-    return "\n".join(f"- {'holds' if c.holds else '**does not hold**'}: {c.paper} ({c.kit})" for c in claims)
+    label = {"holds": "holds", "tie": "**tie** (within one std)", "fails": "**fails**"}
+    return "\n".join(f"- {label[c.verdict]}: {c.paper} ({c.kit})" for c in claims)
 
 
 def discussion(t2: dict, t3: dict, paper2: dict, paper3: dict) -> str:
     """A short discussion of both tables as Markdown; every number comes from the tables passed in."""
-    a = _ate(t2)
+    a = {row: c.mean for row, c in _ate(t2).items()}
     p2 = {row: v.get("average", {}).get("ate_m") for row, v in paper2["rows"].items()}
-    sr, spl = _nav(t3, "sr"), _nav(t3, "spl")
+    sr, spl = ({row: c.mean for row, c in _cells(t3, k).items()} for k in ("sr", "spl"))
     p3 = {row: v["average"] for row, v in paper3["rows"].items()}
     worst = max(a[AMCL["0.5"]], a[AMCL["2.0"]])
     parts = [

@@ -54,12 +54,9 @@ def comparison(table: str, kit: dict, paper: dict) -> list[list[str]]:
             p = prow.get(paper["scene_map"].get(sc, sc), {})
             for m in metrics:
                 v = values.get(sc, {}).get(m)
-                if v is None:
-                    cells.append("")
-                elif m in p:
-                    cells.append(f"{v:.3f} ({p[m]:.3f}, {v - p[m]:+.3f})")
-                else:
-                    cells.append(f"{v:.3f}")
+                std = values.get(sc, {}).get(m.removesuffix("_m") + "_std") if kit.get("seeds", 1) > 1 else None
+                text = "" if v is None else f"{v:.3f}" + (f" ± {std:.3f}" if std is not None else "")
+                cells.append(text + (f" ({p[m]:.3f}, {v - p[m]:+.3f})" if v is not None and m in p else ""))
         out.append(cells)
     return out
 
@@ -92,7 +89,8 @@ def write_index(profile: str, results: Path | None = None, timings: dict | None 
              + (" (the quick profile: small routes and one seed, a check that everything runs; "
                 "<code>python -m fprepro reproduce --profile full</code> is the paper-scale run)" if profile == "quick"
                 else "") + f". Written {time.strftime('%Y-%m-%d %H:%M')}.</p>",
-             "<p>Each cell: the kit's value (the paper's value, kit minus paper).</p>"]
+             "<p>Each cell: the kit's value ± its std over seeds when there are several (the paper's value, kit minus "
+             "paper).</p>"]
     for table, (title, _) in TABLES.items():
         path = results / "tables" / f"{table}_{profile}.json"
         parts.append(f"<h2>{html.escape(title)}</h2>")

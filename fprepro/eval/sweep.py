@@ -504,12 +504,23 @@ def table2_from_rows(rows: list[dict], env: Environment | None = None) -> dict:
                      "frames": c[0]["frames"], "route_m": c[0]["route_m"]}
         for key, group in (("average", evaluation), ("standin_average", standin)):
             if group:
-                r[key] = {k: float(np.mean([r[sc][k] for sc in group])) for k in ("ate_m", "rpe_m")}
+                r[key] = _average_over_scenes({sc: cells[row, sc] for sc in group}, ("ate_m", "rpe_m"))
         table["rows"][row] = r
     kit = next(r[0] for r in TABLE2_ROWS if r[1] == "ours" and r[3] == "kit")
     table["scale_end"] = {sc: {"estimate": [x["scale_estimate"] for x in cells.get((kit, sc), [])],
                                "true": env.scene(sc).true_meters_per_pixel} for sc in scenes}
     return table
+
+
+def _average_over_scenes(per_scene: dict, keys: tuple) -> dict:
+    """Per key the mean over scenes and the std over seeds of the per-seed mean over scenes (``ate_m`` ->
+    ``ate_m``, ``ate_std``); ``per_scene`` maps a scene to its per-seed dicts, in seed order."""
+    out = {}
+    for k in keys:
+        by_seed = np.array([[x[k] for x in c] for c in per_scene.values()], float)   # (scenes, seeds)
+        out[k] = float(np.mean(by_seed))
+        out[k.removesuffix("_m") + "_std"] = float(np.std(by_seed.mean(axis=0)))
+    return out
 
 
 def _nav_metrics(routes: list[dict]) -> dict:
@@ -539,9 +550,7 @@ def table3_from_rows(rows: list[dict]) -> dict:
             r[sc].update({f"{k}_std": float(np.std([x[k] for x in m])) for k in keys})
             r[sc]["routes"] = [{k: x[k] for k in ("success", "path_m", "shortest_m", "spl", "time_s")}
                                for x in by_seed[0]]
-        r["average"] = {k: float(np.mean([r[sc][k] for sc in scenes])) for k in keys}
-        r["average"].update({f"{k}_std": float(np.std([np.mean([per_seed[sc][i][k] for sc in scenes])
-                                                       for i in range(len(seed_ids))])) for k in keys})
+        r["average"] = _average_over_scenes(per_seed, keys)
         table["rows"][row] = r
     return table
 
