@@ -1,0 +1,231 @@
+"""The gallery: the whole pipeline on plans the kit was never tuned on, one row per plan (beyond the paper).
+
+The three evaluation scenes say how the kit does where it was built; the gallery says how it does on a
+user's plan.  Each :class:`GalleryPlan` is a floorplan image the kit did not see while it was tuned -- an
+architect's sheet of :mod:`fprepro.floorplan.drawing` (room names, door leaves and arcs, windows,
+dimensions; written to a PNG file and read back as a user's file is, clean-up included) or an HM3D-derived
+map that is not an evaluation scene -- at a true scale only the simulator and the evaluator know.  Per plan
+:func:`plan_row` measures, with the same functions the rest of the kit uses:
+
+- the FTG before and after the clean-up for real plans (nodes, connected components; III-A);
+- retrieval top-10 on corrupted virtual scans of the plan (III-C.1, :func:`evaluate_retrieval`);
+- a seeded route driven and localized with ours from a known start (ATE, RPE, the scale error at the end,
+  III-C) and from no start at all (frames until the error stays below 0.5 m);
+- point goals navigated with ours, with the true pose and with the robot's own localization (SR, SPL;
+  III-E), the routes of ``python -m fprepro run``;
+- the wall time of the row.
+
+Plans run as independent Dask tasks (:func:`run_gallery`), as the sweeps' episodes do.  The HM3D maps'
+true scales follow the rule of ``environment/scenes.toml``: the median passage width (twice the clearance
+on the free space's skeleton) is about 1.05 m (:func:`passage_scale`).
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+from skimage.morphology import skeletonize
+
+from fprepro.errors import FpreproError
+from fprepro.floorplan.drawing import architectural_image
+from fprepro.floorplan.generator import generated_plans
+from fprepro.floorplan.hm3d import load_hm3d
+from fprepro.floorplan.interpreter import interpret
+from fprepro.floorplan.io import clearance
+from fprepro.floorplan.sources import RAW, open_floorplan
+from fprepro.paths import cache_dir
+
+PASSAGE_WIDTH_M = 1.05          # the HM3D maps' scale rule (environment/scenes.toml)
+SHEET_SEEDS = (5003, 5004, 5005, 5006, 5007, 5008)     # never training (1000-1029) or validation (2000-2001)
+SHEET_SCALES = (0.03, 0.04, 0.05, 0.035, 0.045, 0.04)  # m/px, one per sheet: several true scales
+HM3D_MAPS = ("hm3d_2", "hm3d_3", "hm3d_4", "hm3d_6", "hm3d_7", "hm3d_8")   # not evaluation scenes
+PROFILE_GOALS = {"quick": 2, "full": 4}
+PROFILE_FRAMES = {"quick": 250, "full": 1000}
+
+
+@dataclass(frozen=True)
+class GalleryPlan:
+    """A plan of the gallery: its name, the floorplan source the robot gets, its kind and true scale."""
+    name: str
+    source: str
+    kind: str                   # "architectural sheet" | "HM3D map"
+    meters_per_pixel: float
+
+
+def passage_scale(free: np.ndarray, width_m: float = PASSAGE_WIDTH_M) -> float:
+    """The true scale (m/px) at which the plan's median passage (twice the clearance on its skeleton) is
+    ``width_m`` wide."""
+    on_skeleton = clearance(free)[skeletonize(free)]
+    if on_skeleton.size == 0:
+        raise FpreproError("the plan has no free space to measure a passage on")
+    return float(round(width_m / (2.0 * np.median(on_skeleton)), 4))
+
+
+def sheet_file(seed: int, folder: Path | None = None) -> Path:
+    """The architect's sheet of the generator's plan ``seed`` as a PNG file (written once)."""
+    # OpenCV writes the sheet: loaded only when a sheet is made
+    import cv2
+    folder = Path(folder or cache_dir("gallery"))
+    path = folder / f"architectural_{seed}.png"
+    if not path.exists():
+        plan = generated_plans([seed])[0]
+        cv2.imwrite(str(path), architectural_image(plan, seed))
+    return path
+
+
+def gallery_plans(profile: str = "quick", names=None, folder: Path | None = None) -> list[GalleryPlan]:
+    """The gallery's plans: six architect's sheets and six HM3D maps in the full profile, one of each in the
+    quick one; ``names`` picks plans by name (``architectural_5003``, ``hm3d_4``, ...)."""
+    if profile not in PROFILE_GOALS:
+        raise FpreproError(f"unknown profile {profile!r}; use quick or full")
+    plans = [GalleryPlan(f"architectural_{s}", str(sheet_file(s, folder)), "architectural sheet", m)
+             for s, m in zip(SHEET_SEEDS, SHEET_SCALES)]
+    plans += [GalleryPlan(m, f"hm3d:{m}", "HM3D map", passage_scale(load_hm3d(m).free)) for m in HM3D_MAPS]
+    if names:
+        known = {p.name: p for p in plans}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise FpreproError(f"unknown gallery plan(s) {', '.join(unknown)}; choose from {', '.join(known)}")
+        return [known[n] for n in names]
+    return plans if profile == "full" else [plans[0], plans[len(SHEET_SEEDS)]]
+
+
+def ftg_counts(source: str) -> dict:
+    """FTG nodes and connected components of the plan as it is and after the clean-up (III-A)."""
+    out = {}
+    for key, src in (("raw", RAW + source if Path(source).exists() else source), ("clean", source)):
+        graph = interpret(open_floorplan(src)).graph
+        out[f"ftg_nodes_{key}"] = graph.number_of_nodes()
+        out[f"ftg_components_{key}"] = nx.number_connected_components(graph)
+    return out
+
+
+def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> dict:
+    # the localization harness pulls in torch and pybullet: loaded only when a row is measured
+    from fprepro.eval.localization import replay_ours, setup_scene
+    from fprepro.eval.recording import user_route_spec
+    setup = setup_scene(user_route_spec(plan.source, plan.meters_per_pixel, seed, frames, env), encoder)
+    tracked = replay_ours(setup, encoder, seed).summary()
+    found = replay_ours(setup, encoder, seed, start="global").summary()
+    scale = tracked["scale_estimate"]
+    return {"ate_m": tracked["ate_m"], "rpe_m": tracked["rpe_m"], "route_m": tracked["route_m"],
+            "scale_error_pct": None if scale is None else round(100 * (scale / plan.meters_per_pixel - 1), 2),
+            "global_start_frames": found.get("converged_after_frames")}
+
+
+def _navigation(plan: GalleryPlan, seed: int, goals: int, encoder, env) -> dict:
+    # the navigation harness pulls in pybullet: loaded only when a row is measured
+    from fprepro.eval.navigation import metrics, run_episodes, user_scene
+    name, routes, env = user_scene(plan.source, plan.meters_per_pixel, seed, goals, env)
+    out = {"goals": len(routes)}
+    for pose, key in (("truth", "true"), ("estimated", "estimated")):
+        m = metrics(run_episodes(name, "ours", routes, seed, env, pose=pose, encoder=encoder))
+        out[f"sr_{key}"], out[f"spl_{key}"] = m["sr"], round(m["spl"], 4)
+        out[f"routes_{key}"] = m["routes"]
+    return out
+
+
+def plan_row(plan: GalleryPlan, profile: str = "quick", seed: int = 0) -> dict:
+    """One gallery row: every measurement of the module docstring on ``plan``."""
+    # the encoder needs torch; the environment is the simulator's: loaded only when a row is measured
+    from fprepro.eval.retrieval import evaluate_retrieval
+    from fprepro.localization.encoder import load_encoder
+    from fprepro.sim.config import load_environment
+    t0 = time.perf_counter()
+    env, encoder = load_environment(), load_encoder()
+    fp = open_floorplan(plan.source)
+    row = {**asdict(plan), "size_m": [round(s * plan.meters_per_pixel, 1) for s in fp.free.shape[::-1]],
+           **ftg_counts(plan.source)}
+    row["retrieval_top10"] = round(evaluate_retrieval(fp.free, interpret(fp).graph, encoder, seed=seed)["top10"], 3)
+    row.update(_localization(plan, seed, PROFILE_FRAMES[profile], encoder, env))
+    row.update(_navigation(plan, seed, PROFILE_GOALS[profile], encoder, env))
+    row["seconds"] = round(time.perf_counter() - t0, 1)
+    return row
+
+
+def run_gallery(plans: list[GalleryPlan], profile: str = "quick", seed: int = 0, workers: int = 1,
+                scheduler: str | None = None, progress=None) -> list[dict]:
+    """Every plan's row, serially with one worker and no scheduler, else one Dask task per plan (largest
+    plan first); rows in the plans' order."""
+    if workers < 1:
+        raise FpreproError(f"--workers must be at least 1, got {workers}")
+    if not (scheduler or workers > 1):
+        rows = []
+        for p in plans:
+            rows.append(plan_row(p, profile, seed))
+            if progress:
+                progress(f"{p.name}: {_line(rows[-1])}")
+        return rows
+    # Dask is needed only for a distributed run
+    from distributed import as_completed
+    from fprepro.eval.sweep import dask_client
+    size = {p.name: np.prod(open_floorplan(p.source).free.shape) for p in plans}
+    with dask_client(scheduler, workers) as client:
+        futures = {client.submit(plan_row, p, profile, seed, key=f"fprepro-gallery-{p.name}", pure=False,
+                                 priority=int(size[p.name])): i for i, p in enumerate(plans)}
+        done = {}
+        for fut in as_completed(futures):
+            done[futures[fut]] = fut.result()
+            if progress:
+                progress(f"{len(done)}/{len(plans)} {plans[futures[fut]].name}: {_line(done[futures[fut]])}")
+    return [done[i] for i in range(len(plans))]
+
+
+def _line(row: dict) -> str:
+    return (f"FTG {row['ftg_nodes_raw']}->{row['ftg_nodes_clean']} nodes, top-10 {row['retrieval_top10']:.2f}, "
+            f"ATE {row['ate_m']:.3f} m, scale {row['scale_error_pct']}%, SR {row['sr_true']:.2f} / "
+            f"{row['sr_estimated']:.2f}, {row['seconds']:.0f} s")
+
+
+AVERAGED = ("retrieval_top10", "ate_m", "rpe_m", "sr_true", "spl_true", "sr_estimated", "spl_estimated", "seconds")
+
+
+def gallery_table(rows: list[dict], profile: str, seed: int = 0) -> dict:
+    """The gallery table: the rows and their averages (the scale error's as a mean absolute error)."""
+    avg = {k: round(float(np.mean([r[k] for r in rows if r[k] is not None])), 4) for k in AVERAGED}
+    errors = [abs(r["scale_error_pct"]) for r in rows if r["scale_error_pct"] is not None]
+    avg["abs_scale_error_pct"] = round(float(np.mean(errors)), 2) if errors else None
+    return {"profile": profile, "seed": seed, "plans": len(rows), "rows": rows, "average": avg}
+
+
+COLUMNS = (("plan", "name"), ("kind", "kind"), ("m/px", "meters_per_pixel"), ("FTG nodes raw→clean", None),
+           ("components raw→clean", None), ("top-10", "retrieval_top10"), ("ATE m", "ate_m"), ("RPE m", "rpe_m"),
+           ("scale err %", "scale_error_pct"), ("global start frames", "global_start_frames"),
+           ("SR true", "sr_true"), ("SPL true", "spl_true"), ("SR est.", "sr_estimated"),
+           ("SPL est.", "spl_estimated"), ("goals", "goals"), ("s", "seconds"))
+
+
+def _cell(row: dict, title: str, key: str | None) -> str:
+    if key is None:
+        k = "nodes" if "nodes" in title else "components"
+        return f"{row[f'ftg_{k}_raw']}→{row[f'ftg_{k}_clean']}"
+    v = row.get(key)
+    return "—" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))
+
+
+def gallery_markdown(table: dict) -> str:
+    """The gallery table as Markdown, with its averages."""
+    lines = ["| " + " | ".join(t for t, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(_cell(r, t, k) for t, k in COLUMNS) + " |" for r in table["rows"]]
+    a = table["average"]
+    lines.append("| **average** | | | | | " + " | ".join(
+        "—" if a.get(k) is None else f"{a[k]:.3f}" for k in ("retrieval_top10", "ate_m", "rpe_m"))
+        + f" | {a['abs_scale_error_pct']} (abs) | | " + " | ".join(
+        f"{a[k]:.3f}" for k in ("sr_true", "spl_true", "sr_estimated", "spl_estimated")) + f" | | {a['seconds']:.0f} |")
+    lines.append(f"\n{table['plans']} plans the kit was not tuned on, {table['profile']} profile, seed "
+                 f"{table['seed']}. Navigation: ours; 'true' with the true pose (the paper's setting), 'est.' with "
+                 "the robot's own localization and scale. Retrieval: top-10 on corrupted virtual scans.")
+    return "\n".join(lines)
+
+
+def write_gallery(table: dict, folder: Path) -> tuple[Path, Path]:
+    """``gallery_PROFILE.json`` and ``.md`` under ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    js, md = folder / f"gallery_{table['profile']}.json", folder / f"gallery_{table['profile']}.md"
+    js.write_text(json.dumps(table, indent=1) + "\n")
+    md.write_text(gallery_markdown(table) + "\n")
+    return js, md
