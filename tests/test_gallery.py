@@ -20,7 +20,7 @@ def test_the_gallery_holds_ten_plans_or_more_none_of_them_trained_or_evaluated_o
     trained = set(DatasetConfig().train_seeds) | set(DatasetConfig().val_seeds)
     assert not trained & set(SHEET_SEEDS)
     assert not {"hm3d_1", "hm3d_5", "hm3d_9"} & set(HM3D_MAPS)
-    assert all(0.02 <= p.meters_per_pixel <= 0.06 for p in plans)
+    assert all(0.02 <= p.meters_per_pixel <= 0.07 for p in plans)
     assert [p.name for p in gallery_plans("quick", ["hm3d_4"], tmp_path)] == ["hm3d_4"]
     with pytest.raises(FpreproError, match="unknown gallery plan"):
         gallery_plans("quick", ["hm3d_1"], tmp_path)

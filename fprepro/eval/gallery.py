@@ -4,7 +4,9 @@ The three evaluation scenes say how the kit does where it was built; the gallery
 user's plan.  Each :class:`GalleryPlan` is a floorplan image the kit did not see while it was tuned -- an
 architect's sheet of :mod:`fprepro.floorplan.drawing` (room names, door leaves and arcs, windows,
 dimensions; written to a PNG file and read back as a user's file is, clean-up included) or an HM3D-derived
-map that is not an evaluation scene -- at a true scale only the simulator and the evaluator know.  Per plan
+map that is not an evaluation scene -- at a true scale only the simulator and the evaluator know: the scale
+at which the plan's median passage is 1.05 m wide (the rule of ``environment/scenes.toml``,
+:func:`passage_scale`) times a factor of 0.9 to 1.25 per plan, so the plans come at several true scales.  Per plan
 :func:`plan_row` measures, with the same functions the rest of the kit uses:
 
 - the FTG before and after the clean-up for real plans (nodes, connected components; III-A);
@@ -15,9 +17,7 @@ map that is not an evaluation scene -- at a true scale only the simulator and th
   III-E), the routes of ``python -m fprepro run``;
 - the wall time of the row.
 
-Plans run as independent Dask tasks (:func:`run_gallery`), as the sweeps' episodes do.  The HM3D maps'
-true scales follow the rule of ``environment/scenes.toml``: the median passage width (twice the clearance
-on the free space's skeleton) is about 1.05 m (:func:`passage_scale`).
+Plans run as independent Dask tasks (:func:`run_gallery`), as the sweeps' episodes do.
 """
 from __future__ import annotations
 
@@ -33,7 +33,6 @@ from skimage.morphology import skeletonize
 from fprepro.errors import FpreproError
 from fprepro.floorplan.drawing import architectural_image
 from fprepro.floorplan.generator import generated_plans
-from fprepro.floorplan.hm3d import load_hm3d
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.io import clearance
 from fprepro.floorplan.sources import RAW, open_floorplan
@@ -41,7 +40,7 @@ from fprepro.paths import cache_dir
 
 PASSAGE_WIDTH_M = 1.05          # the HM3D maps' scale rule (environment/scenes.toml)
 SHEET_SEEDS = (5003, 5004, 5005, 5006, 5007, 5008)     # never training (1000-1029) or validation (2000-2001)
-SHEET_SCALES = (0.03, 0.04, 0.05, 0.035, 0.045, 0.04)  # m/px, one per sheet: several true scales
+SCALE_FACTORS = (1.0, 1.25, 0.9, 1.1, 1.0, 1.2)       # x the passage rule's scale, per plan: several true scales
 HM3D_MAPS = ("hm3d_2", "hm3d_3", "hm3d_4", "hm3d_6", "hm3d_7", "hm3d_8")   # not evaluation scenes
 PROFILE_GOALS = {"quick": 2, "full": 4}
 PROFILE_FRAMES = {"quick": 250, "full": 1000}
@@ -82,9 +81,10 @@ def gallery_plans(profile: str = "quick", names=None, folder: Path | None = None
     quick one; ``names`` picks plans by name (``architectural_5003``, ``hm3d_4``, ...)."""
     if profile not in PROFILE_GOALS:
         raise FpreproError(f"unknown profile {profile!r}; use quick or full")
-    plans = [GalleryPlan(f"architectural_{s}", str(sheet_file(s, folder)), "architectural sheet", m)
-             for s, m in zip(SHEET_SEEDS, SHEET_SCALES)]
-    plans += [GalleryPlan(m, f"hm3d:{m}", "HM3D map", passage_scale(load_hm3d(m).free)) for m in HM3D_MAPS]
+    sheets = [(f"architectural_{s}", str(sheet_file(s, folder)), "architectural sheet") for s in SHEET_SEEDS]
+    maps = [(m, f"hm3d:{m}", "HM3D map") for m in HM3D_MAPS]
+    plans = [GalleryPlan(name, src, kind, round(f * passage_scale(open_floorplan(src).free), 4))
+             for group in (sheets, maps) for (name, src, kind), f in zip(group, SCALE_FACTORS)]
     if names:
         known = {p.name: p for p in plans}
         unknown = [n for n in names if n not in known]
