@@ -41,4 +41,4 @@ def test_the_table_averages_its_rows_and_shows_every_plan():
     table = gallery_table([row, row | {"name": "q", "sr_estimated": 1.0, "scale_error_pct": 2.0}], "quick")
     assert table["average"]["sr_estimated"] == 0.75 and table["average"]["abs_scale_error_pct"] == 1.5
     md = gallery_markdown(table)
-    assert "| p | HM3D map |" in md and "40→30" in md and "**average**" in md
+    assert "| p | HM3D map |" in md and "40→30" in md and "| average |" in md and "1.5 (abs)" in md

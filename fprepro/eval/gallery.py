@@ -189,7 +189,10 @@ def gallery_table(rows: list[dict], profile: str, seed: int = 0) -> dict:
     avg = {k: round(float(np.mean([r[k] for r in rows if r[k] is not None])), 4) for k in AVERAGED}
     errors = [abs(r["scale_error_pct"]) for r in rows if r["scale_error_pct"] is not None]
     avg["abs_scale_error_pct"] = round(float(np.mean(errors)), 2) if errors else None
-    return {"profile": profile, "seed": seed, "plans": len(rows), "rows": rows, "average": avg}
+    note = (f"{len(rows)} plans the kit was not tuned on, {profile} profile, seed {seed}. Navigation: ours, "
+            "'true' with the true pose (the paper's setting), 'est.' with the robot's own localization and scale. "
+            "Retrieval: top-10 on corrupted virtual scans. Scale error: ours' estimate at the end of the route.")
+    return {"profile": profile, "seed": seed, "plans": len(rows), "rows": rows, "average": avg, "note": note}
 
 
 COLUMNS = (("plan", "name"), ("kind", "kind"), ("m/px", "meters_per_pixel"), ("FTG nodes raw→clean", None),
@@ -199,27 +202,33 @@ COLUMNS = (("plan", "name"), ("kind", "kind"), ("m/px", "meters_per_pixel"), ("F
            ("SPL est.", "spl_estimated"), ("goals", "goals"), ("s", "seconds"))
 
 
-def _cell(row: dict, title: str, key: str | None) -> str:
-    if key is None:
-        k = "nodes" if "nodes" in title else "components"
-        return f"{row[f'ftg_{k}_raw']}→{row[f'ftg_{k}_clean']}"
-    v = row.get(key)
-    return "—" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))
+def row_cells(row: dict) -> list[str]:
+    """One plan's row of the gallery table as strings, in :data:`COLUMNS` order."""
+    out = []
+    for title, key in COLUMNS:
+        if key is None:
+            k = "nodes" if "nodes" in title else "components"
+            out.append(f"{row[f'ftg_{k}_raw']}→{row[f'ftg_{k}_clean']}")
+        else:
+            v = row.get(key)
+            out.append("—" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v)))
+    return out
+
+
+def average_cells(table: dict) -> list[str]:
+    """The averages' row of the gallery table, in :data:`COLUMNS` order."""
+    a = table["average"]
+    cells = {"name": "average", "scale_error_pct": f"{a['abs_scale_error_pct']} (abs)"}
+    cells.update({k: f"{a[k]:.3f}" for k in AVERAGED if k != "seconds"})
+    cells["seconds"] = f"{a['seconds']:.0f}"
+    return [cells.get(key, "") for _, key in COLUMNS]
 
 
 def gallery_markdown(table: dict) -> str:
     """The gallery table as Markdown, with its averages."""
     lines = ["| " + " | ".join(t for t, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(_cell(r, t, k) for t, k in COLUMNS) + " |" for r in table["rows"]]
-    a = table["average"]
-    lines.append("| **average** | | | | | " + " | ".join(
-        "—" if a.get(k) is None else f"{a[k]:.3f}" for k in ("retrieval_top10", "ate_m", "rpe_m"))
-        + f" | {a['abs_scale_error_pct']} (abs) | | " + " | ".join(
-        f"{a[k]:.3f}" for k in ("sr_true", "spl_true", "sr_estimated", "spl_estimated")) + f" | | {a['seconds']:.0f} |")
-    lines.append(f"\n{table['plans']} plans the kit was not tuned on, {table['profile']} profile, seed "
-                 f"{table['seed']}. Navigation: ours; 'true' with the true pose (the paper's setting), 'est.' with "
-                 "the robot's own localization and scale. Retrieval: top-10 on corrupted virtual scans.")
-    return "\n".join(lines)
+    lines += ["| " + " | ".join(cells) + " |" for cells in [row_cells(r) for r in table["rows"]] + [average_cells(table)]]
+    return "\n".join(lines) + "\n\n" + table["note"]
 
 
 def write_gallery(table: dict, folder: Path) -> tuple[Path, Path]:

@@ -1,4 +1,5 @@
-"""``results/index.html``: the reproduction as a page to read without Jupyter (paper Tables II and III, figures).
+"""``results/index.html``: the reproduction as a page to read without Jupyter (paper Tables II and III, the
+gallery of plans the kit was not tuned on, figures).
 
 Table II and Table III are read from ``results/tables/table{2,3}_PROFILE.json`` (written by the notebooks or
 by ``python -m fprepro table2|table3``) and shown cell by cell beside the paper's numbers
@@ -67,6 +68,18 @@ def html_table(rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
+def gallery_section(path: Path) -> list[str]:
+    """The gallery of plans the kit was not tuned on (notebook 11, :mod:`fprepro.eval.gallery`), if run."""
+    if not path.exists():
+        return []
+    # the gallery's columns live with the gallery: loaded only when it is shown
+    from fprepro.eval.gallery import COLUMNS, average_cells, row_cells
+    table = json.loads(path.read_text())
+    rows = [[t for t, _ in COLUMNS]] + [row_cells(r) for r in table["rows"]] + [average_cells(table)]
+    return ["<h2>Gallery: plans the kit was not tuned on</h2>", html_table(rows),
+            f"<p class='note'>{html.escape(table['note'])}</p>"]
+
+
 def export_notebooks(folder: Path) -> list[Path]:
     """Each executed notebook in ``folder`` as HTML beside it (nbconvert); the HTML paths."""
     # nbconvert is heavy: loaded only when notebooks are exported
@@ -102,6 +115,7 @@ def write_index(profile: str, results: Path | None = None, timings: dict | None 
         paper = json.loads((DATA / f"paper_{table}.json").read_text())
         parts.append(html_table(comparison(table, kit, paper)))
         parts.append(f"<p class='note'>{html.escape(str(kit.get('note', '')))} Seeds: {kit.get('seeds')}.</p>")
+    parts += gallery_section(results / "tables" / f"gallery_{profile}.json")
     books = sorted((results / "notebooks").glob("[0-9][0-9]_*.html"))
     if books:
         items = "".join(f"<li><a href='notebooks/{b.name}'>{b.stem}</a>"
