@@ -64,3 +64,16 @@ def test_kit_version_follows_the_package_source(tmp_path, monkeypatch):
     one = paths.kit_version()
     (fake / "a.py").write_text("x = 2\n")
     assert paths.kit_version() != one and one != before
+
+
+def test_the_index_page_shows_the_gallery_when_it_was_run(tmp_path):
+    from fprepro.eval.gallery import gallery_table
+    row = {"name": "hm3d_4", "kind": "HM3D map", "meters_per_pixel": 0.0225, "ftg_nodes_raw": 40,
+           "ftg_nodes_clean": 40, "ftg_components_raw": 1, "ftg_components_clean": 1, "retrieval_top10": 0.8,
+           "ate_m": 0.1, "rpe_m": 0.01, "scale_error_pct": -1.0, "global_start_frames": 12, "sr_true": 1.0,
+           "spl_true": 0.9, "sr_estimated": 0.5, "spl_estimated": 0.4, "goals": 2, "seconds": 60.0}
+    (tmp_path / "tables").mkdir()
+    assert "Gallery" not in write_index("quick", tmp_path).read_text()
+    (tmp_path / "tables" / "gallery_quick.json").write_text(json.dumps(gallery_table([row], "quick")))
+    page = write_index("quick", tmp_path).read_text()
+    assert "Gallery: plans the kit was not tuned on" in page and "<td>hm3d_4</td>" in page
