@@ -1,8 +1,8 @@
 """Command line of the kit: ``python -m fprepro COMMAND ...``.
 
-Each stage contributes its commands from its own ``cli`` module
-(``add_commands(subparsers)``) and its benchmark from its own ``bench`` module
-(``add_arguments(parser)`` and ``run(args) -> dict``), so stages stay apart.
+The commands live in :mod:`fprepro.commands`, one module per stage (``add_commands(subparsers)``), the
+benchmarks in :mod:`fprepro.commands.bench`, one module per target (``add_arguments(parser)`` and
+``run(args) -> dict``); the robot-side stages hold no command-line code.
 Bad input raises :class:`fprepro.errors.FpreproError`; the CLI prints its one
 line and exits with status 2.
 """
@@ -17,22 +17,16 @@ from fprepro.console import quiet_fds
 from fprepro.errors import FpreproError
 
 COMMAND_MODULES = (
-    "fprepro.floorplan.cli",
-    "fprepro.perception.cli",
-    "fprepro.localization.cli",
-    "fprepro.navigation.cli",
-    "fprepro.eval.byo",
-    "fprepro.eval.sweep_cli",
+    "fprepro.commands.interpret",
+    "fprepro.commands.perceive",
+    "fprepro.commands.localize",
+    "fprepro.commands.navigate",
+    "fprepro.commands.run",
+    "fprepro.commands.sweep",
     "fprepro.reproduce",
 )
-BENCH_MODULES = {
-    "interpreter": "fprepro.floorplan.bench",
-    "perception": "fprepro.perception.bench",
-    "retrieval": "fprepro.localization.bench",
-    "localization": "fprepro.eval.bench",
-    "navigation": "fprepro.eval.navigation_bench",
-    "sim": "fprepro.eval.sim_bench",
-}
+BENCH_TARGETS = ("interpreter", "perception", "retrieval", "localization", "navigation", "sim")
+BENCH_MODULES = {target: f"fprepro.commands.bench.{target}" for target in BENCH_TARGETS}
 
 
 def _optional_module(name: str):

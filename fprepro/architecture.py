@@ -4,12 +4,15 @@ Every module's imports are read with ``ast`` (top-level and inside functions ali
 against the dependency order of paper Fig. 1::
 
     errors/geometry/scan/timing/paths/sensors/stages/console -> floorplan -> perception
-        -> localization -> graph -> navigation -> sim -> eval -> harness (cli, bench, reproduce, ...)
+        -> localization -> graph -> navigation -> sim -> eval
+        -> harness (commands: the command line and its benchmarks; __main__, reproduce, pipeline, architecture)
 
 A module may import only modules of its own rank or lower, and the import graph has no cycle, so
 the robot-side stages can never import ``fprepro.sim`` or ``fprepro.eval``, the only places that
 hold the true pose and the true scale; robot-side code must not even name them
-(:func:`ground_truth_violations`).  Each check is a function of a source tree, so a test can show
+(:func:`ground_truth_violations`).  The rule has no exemption: every module of a robot-side package
+has its stage's rank, and the commands that drive a stage in the simulator live in
+:mod:`fprepro.commands`, at the harness rank.  Each check is a function of a source tree, so a test can show
 that it fails on a copy of the package with an offending import.  Notebook 00 draws the graph.
 """
 from __future__ import annotations
@@ -24,8 +27,7 @@ PACKAGE = Path(__file__).resolve().parent
 
 RANKS = {"floorplan": 1, "perception": 2, "localization": 3, "graph": 4, "navigation": 5, "sim": 6, "eval": 7}
 HARNESS_RANK = 8
-HARNESS_LEAVES = {"cli", "bench", "experiments"}          # a stage's command line and benchmark are harness code
-HARNESS_TOP = {"__main__", "reproduce", "pipeline", "experiments", "architecture"}
+HARNESS_TOP = {"commands", "__main__", "reproduce", "pipeline", "architecture"}     # fprepro.X at the harness rank
 ROBOT_SIDE = ("floorplan", "perception", "localization", "graph", "navigation")
 # names that only the simulator and the evaluator may use
 GROUND_TRUTH = re.compile(r"\b(true_meters_per_pixel|meters_per_pixel|GroundTruth|ground_truth|true_xy|true_pose"
@@ -43,8 +45,6 @@ def module_name(path: Path, root: Path) -> str:
 def rank(module: str) -> int:
     parts = module.split(".")
     if len(parts) >= 2 and parts[1] in HARNESS_TOP:
-        return HARNESS_RANK
-    if len(parts) >= 3 and parts[-1] in HARNESS_LEAVES:
         return HARNESS_RANK
     return RANKS.get(parts[1], 0) if len(parts) >= 2 else 0
 
@@ -101,11 +101,11 @@ def import_violations(root: Path) -> list[str]:
 
 
 def ground_truth_violations(root: Path) -> list[str]:
-    """Robot-side code (not its cli/bench harness) that names the true pose or the true scale."""
+    """Robot-side code (every module of a robot-side package) that names the true pose or the true scale."""
     bad = []
     for name, path in modules(root).items():
         parts = name.split(".")
-        if len(parts) < 2 or parts[1] not in ROBOT_SIDE or rank(name) == HARNESS_RANK:
+        if len(parts) < 2 or parts[1] not in ROBOT_SIDE:
             continue
         for i, line in enumerate(path.read_text().splitlines(), 1):
             m = GROUND_TRUTH.search(line)
@@ -141,7 +141,7 @@ def unexplained_nested_imports(root: Path) -> list[str]:
 
 def import_graph(root: Path = PACKAGE) -> nx.DiGraph:
     """Top-level dependency graph (``floorplan -> geometry`` ...); each node has the ``rank`` of its
-    lowest module, harness modules (cli, bench) left out so the stages' own flow shows."""
+    lowest module, harness modules (commands, reproduce, ...) left out so the stages' own flow shows."""
     mods = modules(root)
     top = lambda m: m.split(".")[1] if "." in m else "fprepro"
     g = nx.DiGraph()

@@ -11,7 +11,9 @@ import shutil
 
 import pytest
 
-from fprepro.architecture import PACKAGE, ground_truth_violations, import_violations, unexplained_nested_imports
+from fprepro.__main__ import BENCH_MODULES, COMMAND_MODULES
+from fprepro.architecture import (HARNESS_RANK, PACKAGE, RANKS, ROBOT_SIDE, ground_truth_violations, import_violations,
+                                  modules, rank, unexplained_nested_imports)
 from fprepro.pipeline import PIPELINE, built_stages
 
 ROOT = PACKAGE.parent
@@ -29,6 +31,20 @@ def test_imports_sit_at_module_top_unless_a_comment_says_why():
     assert unexplained_nested_imports(PACKAGE) == []
 
 
+def test_every_robot_side_module_has_its_stage_rank_no_exemption():
+    robot = {name: rank(name) for name in modules(PACKAGE) if name.split(".")[1:2] and name.split(".")[1] in ROBOT_SIDE}
+    assert robot and all(r == RANKS[name.split(".")[1]] for name, r in robot.items()), robot
+
+
+def test_the_commands_and_benchmarks_sit_in_one_package_at_the_harness_rank():
+    named = [*COMMAND_MODULES, *BENCH_MODULES.values()]
+    assert all(name.startswith("fprepro.commands.") for name in named if name != "fprepro.reproduce"), named
+    mods = modules(PACKAGE)
+    assert set(named) <= set(mods), set(named) - set(mods)
+    commands = [name for name in mods if name.startswith("fprepro.commands")]
+    assert {rank(name) for name in commands} == {HARNESS_RANK}, commands
+
+
 @pytest.fixture()
 def package_copy(tmp_path):
     dst = tmp_path / "fprepro"
@@ -42,6 +58,14 @@ def test_the_checks_fail_on_an_offending_import(package_copy):
     found = import_violations(package_copy)
     assert any("fprepro.perception.occupancy" in v and "fprepro.sim.observation" in v for v in found), found
     assert any("GroundTruth" in v for v in ground_truth_violations(package_copy))
+
+
+def test_a_command_module_in_a_robot_side_stage_is_not_exempt(package_copy):
+    (package_copy / "navigation" / "cli.py").write_text("from fprepro.eval.navigation import run_episodes\n"
+                                                        "true_pose = None\n")
+    found = import_violations(package_copy)
+    assert any("fprepro.navigation.cli" in v and "fprepro.eval.navigation" in v for v in found), found
+    assert any("navigation/cli.py" in v and "true_pose" in v for v in ground_truth_violations(package_copy))
 
 
 def test_the_checks_fail_on_a_cycle_and_on_an_unexplained_nested_import(package_copy):
