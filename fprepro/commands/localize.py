@@ -1,4 +1,4 @@
-"""``python -m fprepro train`` and ``python -m fprepro eval-retrieval`` (paper III-C.1, IV-B.1).
+"""``python -m fprepro train``, ``eval-retrieval``, ``localize`` and ``table2`` (paper III-C, IV-B).
 
 - ``train [--profile quick|full]``: the two training stages of III-C.1.  ``full``
   writes the shipped encoder ``data/encoder.pt`` and its card
@@ -10,6 +10,9 @@
   there with a random rotation, a scale factor in [0.5, 2] and seeded
   furniture-like occlusions; prints top-1/5/10 accuracy.  ``--region-samples M``
   reference scans per node region (default 32; 0: the paper's one scan per node).
+- ``localize ... --tum FILE``: the estimate as a TUM file, and the evaluator's true trajectory beside it as
+  ``FILE.truth.tum`` (same stamps; both in the floorplan frame in metres), the pair ``evo_ape`` reads.
+- ``table2``: Table II through the sweep runner (:mod:`fprepro.eval.sweep`).
 """
 from __future__ import annotations
 
@@ -20,6 +23,7 @@ from pathlib import Path
 
 from fprepro.console import add_table_arguments, run_table_command
 from fprepro.errors import FpreproError
+from fprepro.eval.trajectory import write_tum
 from fprepro.floorplan.sources import SOURCE_HELP, add_world_arguments, check_world_arguments, open_floorplan
 from fprepro.paths import DATA, results_dir
 
@@ -76,7 +80,10 @@ def _localize_parser(sub) -> None:
                    metavar=("SLOW", "FAST"), help="AMCL / Li: recovery_alpha_slow and _fast (nav2 default 0 0)")
     p.add_argument("--seed", type=int, default=0, metavar="K")
     p.add_argument("--profile", choices=("quick", "full"), default="quick")
-    p.add_argument("--tum", metavar="FILE", help="write the trajectory as TUM (timestamp tx ty tz qx qy qz qw)")
+    p.add_argument("--tum", metavar="FILE", help="write the trajectory as TUM (timestamp tx ty tz qx qy qz qw) and "
+                   "the evaluator's true trajectory beside it as FILE.truth.tum: same timestamps, both in the "
+                   "floorplan frame in metres (x = column, y = row, times the true scale), so "
+                   "evo_ape tum FILE.truth.tum FILE (no alignment) gives ate_m")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_localize)
     t = sub.add_parser("table2", help="Table II: ATE / RPE of every method on the evaluation scenes (paper IV-B.2)",
@@ -122,7 +129,7 @@ def run_localize(args) -> int:
                     args.variant, AmclConfig(recovery_alpha_slow=slow, recovery_alpha_fast=fast))
     out = ep.summary()
     if args.tum:
-        ep.write_tum(args.tum)
+        write_tum_pair(ep, args.tum)
     if args.json:
         print(json.dumps(out))
     else:
@@ -133,6 +140,18 @@ def run_localize(args) -> int:
             if key in out:
                 print(f"{key.replace('_', ' ')}: {out[key]}")
     return 0
+
+
+def truth_tum_path(tum) -> Path:
+    """Where ``localize --tum FILE`` writes the true trajectory: ``FILE.truth.tum``."""
+    return Path(f"{tum}.truth.tum")
+
+
+def write_tum_pair(episode, tum) -> None:
+    """The estimate at ``tum`` and the evaluator's truth beside it (:func:`truth_tum_path`), one stamp a row in
+    both, in the floorplan frame in metres: the frame and poses the kit's ``ate_m`` and ``rpe_m`` compare."""
+    episode.write_tum(tum)
+    write_tum(truth_tum_path(tum), episode.rec.robot.stamps, episode.rec.truth.poses_m)
 
 
 def run_table2(args) -> int:
