@@ -41,3 +41,16 @@ def test_run_refuses_a_plan_without_a_route_and_writes_nothing(tmp_path):
     assert p.returncode == 2 and len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
     assert "no route" in lines[0] and "--meters-per-pixel" in lines[0], lines
     assert not out.exists() and list((tmp_path / "runs").iterdir()) == []
+
+
+def test_run_navigates_the_goals_a_small_plan_offers_and_says_how_many(tmp_path):
+    # the flat at 0.024 m/px (10 x 7 m, band 4.0-11.6 m), seed 2: the seeded chain finds one route of the four asked
+    plan = _flat(tmp_path / "flat.png")
+    out = tmp_path / "run"
+    p = run_cli("run", "--floorplan", plan, "--meters-per-pixel", "0.024", "--goals", "4", "--seed", "2", "--out", out)
+    assert p.returncode == 0, p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["goals_asked"] == 4 and 1 <= s["goals_run"] < 4 and len(s["routes"]) == s["goals_run"], s
+    assert f"{s['goals_run']} of the 4 goals" in s["goals_note"] and "note:" in p.stderr
+    assert s["route_band_m"] == pytest.approx([4.043, 11.551], abs=1e-3)
+    assert (out / "report.html").is_file() and "goals_run" in (out / "report.html").read_text()
