@@ -45,8 +45,9 @@ def add_commands(sub) -> None:
                    help="true scale of the plan (simulator and evaluator only)")
     p.add_argument("--no-cleanup", dest="cleanup", action="store_false",
                    help="use the image as it is (default: the interpreter's clean-up for real plans)")
-    p.add_argument("--goals", type=int, default=2, metavar="N", help="point goals navigated (default 2); a plan with fewer routes "
-                   "of the band's length runs those it has and says so (summary.json goals_run, goals_note)")
+    p.add_argument("--goals", type=int, default=2, metavar="N",
+                   help="point goals navigated (default 2); a plan with fewer routes of the band's length runs "
+                        "those it has and says so (summary.json goals_run, goals_note)")
     p.add_argument("--seed", type=int, default=0, metavar="K")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; must not hold a run)")
     p.set_defaults(func=run_pipeline)
