@@ -36,7 +36,10 @@ def run_navigate(args) -> int:
         raise FpreproError(f"--routes must be at least 1, got {args.routes}")
     check_world_arguments(args)
     # heavy (pybullet): loaded only when the command runs
-    from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes, user_scene
+    from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes
+    from fprepro.eval.user_plan import plan_goals
+    from fprepro.floorplan.interpreter import interpret
+    from fprepro.floorplan.sources import open_floorplan
     from fprepro.geometry import check_scale
     from fprepro.sim.config import load_environment
     env = load_environment()
@@ -46,7 +49,10 @@ def run_navigate(args) -> int:
         routes = list(env.scene(args.scene).nav_routes)[:n] if args.routes else scene_routes(args.scene, args.profile, env)
         scene = args.scene
     else:
-        scene, routes, env = user_scene(args.floorplan, check_scale(args.sim_scale), args.seed, n, env)
+        plan = open_floorplan(args.floorplan)
+        scene, goals, env = plan_goals(args.floorplan, plan, interpret(plan).graph, check_scale(args.sim_scale),
+                                       args.seed, n, env)
+        routes = goals.routes
     out = {"method": args.method, "pose": args.pose, **metrics(run_episodes(scene, args.method, routes, args.seed, env,
                                                                          pose=args.pose))}
     if args.json:

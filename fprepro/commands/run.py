@@ -5,8 +5,8 @@
 1. the Floorplan Interpreter builds the FTG (III-A);
 2. a cluttered pybullet world is built from the plan at the true scale ``S`` -- the simulator's and the
    evaluator's only; the robot is never told it;
-3. up to ``N`` seeded point goals are planned between FTG nodes (:func:`plan_goals`), their geodesic length in
-   the plan's band (:func:`route_band`: 5-12 m, shrunk for a small plan); fewer than ``N`` routes are run as
+3. up to ``N`` seeded point goals are planned between FTG nodes, their geodesic length in the plan's band
+   (5-12 m, shrunk for a small plan; :mod:`fprepro.eval.user_plan`); fewer than ``N`` routes are run as
    found and said so, none at all is refused (exit 2) before anything is driven;
 4. a seeded route through far-apart FTG nodes is driven and localized with ours (III-B, III-C): ATE, RPE
    and the robot's scale estimate;
@@ -25,10 +25,8 @@ import json
 import shutil
 import sys
 import tempfile
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict
 from pathlib import Path
-
-import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.sources import RAW
@@ -51,113 +49,6 @@ def add_commands(sub) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="K")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; must not hold a run)")
     p.set_defaults(func=run_pipeline)
-
-
-BAND_M = (5.0, 12.0)          # the routes' geodesic length on a plan large enough for it (Table III's routes)
-BAND_FRACTION = 0.35          # a smaller plan: from this fraction of its free-space extent ...
-BAND_FLOOR_M = 1.0            # ... but no shorter than this (2.5 goal tolerances), up to the extent itself
-START_TRIES = 4               # first nodes tried before a plan is refused as offering no route
-
-
-@dataclass(frozen=True)
-class RouteBand:
-    """The geodesic length of a run's routes, metres, from the plan's free-space extent at the true scale."""
-
-    min_m: float
-    max_m: float
-    extent_m: float
-
-
-def route_band(free: np.ndarray, meters_per_pixel: float) -> RouteBand:
-    """``[min(5, 0.35 E), min(12, E)]`` metres, the lower end at least 1 m, with ``E`` the diagonal of the bounding
-    box of the free pixels at ``meters_per_pixel``: 5-12 m on a plan 14.3 m across or more, shrunk with a
-    smaller one (a 6 m flat: 2.1-6 m); empty (``min_m > max_m``) on a plan under 1 m across."""
-    rows, cols = np.nonzero(free)
-    if rows.size == 0:
-        return RouteBand(BAND_FLOOR_M, 0.0, 0.0)
-    extent = float(np.hypot(rows.max() - rows.min() + 1, cols.max() - cols.min() + 1)) * meters_per_pixel
-    return RouteBand(max(BAND_FLOOR_M, min(BAND_M[0], BAND_FRACTION * extent)), min(BAND_M[1], extent), extent)
-
-
-@dataclass
-class GoalPlan:
-    """The point-goal routes a run navigates (floorplan pixels), of the ``asked`` for, in ``band``."""
-
-    routes: list
-    asked: int
-    band: RouteBand
-
-    def note(self) -> str | None:
-        if len(self.routes) == self.asked:
-            return None
-        return (f"{len(self.routes)} of the {self.asked} goals asked for: the plan offers no more chained routes of "
-                f"{self.band.min_m:.1f}-{self.band.max_m:.1f} m (its free space spans {self.band.extent_m:.1f} m at "
-                "this scale)")
-
-    def summary(self) -> dict:
-        return {"goals_asked": self.asked, "goals_run": len(self.routes), "goals_note": self.note(),
-                "route_band_m": [round(self.band.min_m, 3), round(self.band.max_m, 3)]}
-
-
-def plan_goals(floorplan: str, plan, graph, scale: float, seed: int, goals: int, env):
-    """Up to ``goals`` seeded chained routes between nodes of ``graph`` (the FTG of ``plan``, read from
-    ``floorplan``) in the plan's :func:`route_band`, as many as the plan offers: ``(scene name, GoalPlan,
-    environment with the scene)``; no route at all is bad input."""
-    # the simulator and the evaluator's route generator (pybullet): loaded only when the command runs
-    from fprepro.eval.navigation import generated_routes
-    from fprepro.sim.config import SceneSpec
-    from fprepro.sim.simulation import make_simulation
-    band = route_band(plan.free, scale)
-    clutter = replace(env.default_clutter, seed=int(seed))
-    routes = []
-    if band.min_m <= band.max_m:
-        with make_simulation(plan, scale, None, clutter, seed, env) as sim:
-            for route_seed in route_seeds(seed):
-                routes = _most_routes(lambda k: generated_routes(sim, graph, k, route_seed, band.min_m, band.max_m,
-                                                                 radius_m=env.robot.radius), goals)
-                if routes:
-                    break
-    if not routes:
-        raise FpreproError(f"{floorplan}: no route of {band.min_m:.1f}-{band.max_m:.1f} m the robot can drive at "
-                           f"{scale:g} m/px (free space {band.extent_m:.1f} m across); check --meters-per-pixel, "
-                           "or bring a plan whose rooms are joined by passages")
-    name = f"user/{plan.name}"
-    source = str(Path(floorplan).resolve()) if Path(floorplan).exists() else floorplan
-    scene = SceneSpec(name, source, scale, clutter=clutter, nav_routes=tuple(routes))
-    return name, GoalPlan(routes, goals, band), replace(env, scenes={**env.scenes, name: scene})
-
-
-def route_seeds(seed: int) -> list[int]:
-    """The route generator's seeds for run seed ``seed``: ``seed`` itself, then ``START_TRIES - 1`` more drawn from
-    it, each a new first node (a start in a room with no node the band away gives no route at all)."""
-    extra = np.random.SeedSequence([int(seed), 47]).generate_state(START_TRIES - 1)
-    return [int(seed), *map(int, extra)]
-
-
-def _most_routes(make, n: int) -> list:
-    """The most routes ``make(k)`` gives for ``k <= n``; ``[]`` if none.  ``make(k)`` returns ``k`` routes or raises
-    FpreproError when it finds fewer, and its ``k`` routes are the first ``k`` it gives for any larger ``k`` (one
-    seeded sequence of candidates): so none if ``make(1)`` fails, all if ``make(n)`` succeeds, else upward from 2
-    to the first ``k`` it cannot give."""
-    found = _routes_or_none(make, 1)
-    if not found or n == 1:
-        return found or []
-    every = _routes_or_none(make, n)
-    if every:
-        return every
-    for k in range(2, n):
-        more = _routes_or_none(make, k)
-        if more is None:
-            break
-        found = more
-    return found
-
-
-def _routes_or_none(make, k: int) -> list | None:
-    try:
-        return make(k)
-    except FpreproError:
-        return None
 
 
 def run_pipeline(args) -> int:
@@ -188,9 +79,9 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     import matplotlib.pyplot as plt
 
     from fprepro.eval import figures as lf
-    from fprepro.eval.localization import PROFILE_FRAMES, replay_ours, setup_scene
+    from fprepro.eval.localization import PROFILE_FRAMES
     from fprepro.eval.navigation import metrics, run_episodes
-    from fprepro.eval.recording import user_route_spec
+    from fprepro.eval.user_plan import localized_route, plan_goals
     from fprepro.floorplan.figures import draw_ftg
     from fprepro.floorplan.interpreter import interpret
     from fprepro.floorplan.sources import open_floorplan
@@ -211,8 +102,7 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     fig.savefig(folder / "ftg.png", dpi=90)
     plt.close(fig)
     encoder = load_encoder()
-    setup = setup_scene(user_route_spec(floorplan, scale, seed, PROFILE_FRAMES["quick"], env), encoder)
-    ep = replay_ours(setup, encoder, seed)
+    ep = localized_route(floorplan, scale, seed, PROFILE_FRAMES["quick"], encoder, env)
     loc = ep.summary()
     lf.draw_trajectories(plan.free, {"ours": ep}, "route driven and localized").savefig(folder / "localization.png", dpi=90)
     lf.draw_scale_tracks({"ours": ep}).savefig(folder / "scale.png", dpi=90)

@@ -106,22 +106,22 @@ def ftg_counts(source: str) -> dict:
 
 def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> dict:
     # the localization harness pulls in torch and pybullet: loaded only when a row is measured
-    from fprepro.eval.localization import replay_ours, setup_scene
-    from fprepro.eval.recording import user_route_spec
-    setup = setup_scene(user_route_spec(plan.source, plan.meters_per_pixel, seed, frames, env), encoder)
-    tracked = replay_ours(setup, encoder, seed).summary()
-    found = replay_ours(setup, encoder, seed, start="global").summary()
+    from fprepro.eval.user_plan import localized_route
+    tracked, found = (localized_route(plan.source, plan.meters_per_pixel, seed, frames, encoder, env, start).summary()
+                      for start in ("tracking", "global"))
     scale = tracked["scale_estimate"]
     return {"ate_m": tracked["ate_m"], "rpe_m": tracked["rpe_m"], "route_m": tracked["route_m"],
             "scale_error_pct": None if scale is None else round(100 * (scale / plan.meters_per_pixel - 1), 2),
             "global_start_frames": found.get("converged_after_frames")}
 
 
-def _navigation(plan: GalleryPlan, seed: int, goals: int, encoder, env) -> dict:
+def _navigation(plan: GalleryPlan, fp, graph, seed: int, goals: int, encoder, env) -> dict:
     # the navigation harness pulls in pybullet: loaded only when a row is measured
-    from fprepro.eval.navigation import metrics, run_episodes, user_scene
-    name, routes, env = user_scene(plan.source, plan.meters_per_pixel, seed, goals, env)
-    out = {"goals": len(routes)}
+    from fprepro.eval.navigation import metrics, run_episodes
+    from fprepro.eval.user_plan import plan_goals
+    name, goal_plan, env = plan_goals(plan.source, fp, graph, plan.meters_per_pixel, seed, goals, env)
+    routes = goal_plan.routes
+    out = {"goals": len(routes), "goals_note": goal_plan.note()}
     for pose, key in (("truth", "true"), ("estimated", "estimated")):
         m = metrics(run_episodes(name, "ours", routes, seed, env, pose=pose, encoder=encoder))
         out[f"sr_{key}"], out[f"spl_{key}"] = m["sr"], round(m["spl"], 4)
@@ -140,9 +140,10 @@ def plan_row(plan: GalleryPlan, profile: str = "quick", seed: int = 0) -> dict:
     fp = open_floorplan(plan.source)
     row = {**asdict(plan), "size_m": [round(s * plan.meters_per_pixel, 1) for s in fp.free.shape[::-1]],
            **ftg_counts(plan.source)}
-    row["retrieval_top10"] = round(evaluate_retrieval(fp.free, interpret(fp).graph, encoder, seed=seed)["top10"], 3)
+    graph = interpret(fp).graph
+    row["retrieval_top10"] = round(evaluate_retrieval(fp.free, graph.copy(), encoder, seed=seed)["top10"], 3)
     row.update(_localization(plan, seed, PROFILE_FRAMES[profile], encoder, env))
-    row.update(_navigation(plan, seed, PROFILE_GOALS[profile], encoder, env))
+    row.update(_navigation(plan, fp, graph, seed, PROFILE_GOALS[profile], encoder, env))
     row["seconds"] = round(time.perf_counter() - t0, 1)
     return row
 

@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 from skimage.graph import MCP_Geometric
@@ -37,7 +36,7 @@ from fprepro.navigation.agent import NavigationAgent
 from fprepro.paths import DATA, REPO, write_table
 from fprepro.perception.pipeline import Perception
 from fprepro.sensors import Observation, OdometryIncrement
-from fprepro.sim.config import Environment, SceneSpec, load_environment
+from fprepro.sim.config import Environment, load_environment
 from fprepro.sim.simulation import make_simulation
 from fprepro.sim.world import configuration_space
 from fprepro.stages import SceneEncoder
@@ -243,25 +242,6 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     if len(routes) < n:
         raise FpreproError(f"only {len(routes)} of {n} routes of {min_m:g}-{max_m:g} m found on this floorplan")
     return routes
-
-
-USER_ROUTE_FRACTION = 0.35   # a user's plan: routes at least this fraction of its diagonal long (at most 5 m)
-
-
-def user_scene(floorplan: str, meters_per_pixel: float, seed: int, n: int, env: Environment):
-    """A user's floorplan as a one-off catalogue scene (default clutter, seed ``seed``) with ``n`` generated
-    routes (geodesic from ``min(5 m, 0.35 x the plan's diagonal)`` to 12 m): ``(name, routes, environment
-    with the scene)``."""
-    plan = open_floorplan(floorplan)
-    clutter = replace(env.default_clutter, seed=int(seed))
-    extent_m = float(np.hypot(*plan.free.shape)) * meters_per_pixel
-    min_m = min(5.0, USER_ROUTE_FRACTION * extent_m)     # a small flat has no 5 m route: far apart for its size
-    with make_simulation(plan, meters_per_pixel, None, clutter, seed, env) as sim:
-        routes = generated_routes(sim, interpret(plan).graph, n, seed, min_m=min_m, radius_m=env.robot.radius)
-    name = f"user/{plan.name}"
-    source = str(Path(floorplan).resolve()) if Path(floorplan).exists() else floorplan
-    scene = SceneSpec(name, source, meters_per_pixel, clutter=clutter, nav_routes=tuple(routes))
-    return name, routes, replace(env, scenes={**env.scenes, name: scene})
 
 
 # ---------------------------------------------------------------------------- Table III
