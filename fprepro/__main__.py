@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "fprepro.commands.navigate",
     "fprepro.commands.run",
     "fprepro.commands.sweep",
+    "fprepro.commands.gallery",
     "fprepro.reproduce",
 )
 BENCH_TARGETS = ("interpreter", "perception", "retrieval", "localization", "navigation", "sim")

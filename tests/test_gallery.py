@@ -42,3 +42,11 @@ def test_the_table_averages_its_rows_and_shows_every_plan():
     assert table["average"]["sr_estimated"] == 0.75 and table["average"]["abs_scale_error_pct"] == 1.5
     md = gallery_markdown(table)
     assert "| p | HM3D map |" in md and "40→30" in md and "| average |" in md and "1.5 (abs)" in md
+
+
+def test_the_gallery_command_refuses_an_unknown_plan_with_one_line_and_exit_2():
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-m", "fprepro", "gallery", "--plans", "hm3d_1"], capture_output=True, text=True)
+    assert p.returncode == 2 and "unknown gallery plan(s) hm3d_1" in p.stderr
+    assert len([line for line in p.stderr.splitlines() if line.startswith("error:")]) == 1
