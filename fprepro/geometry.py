@@ -141,3 +141,72 @@ def odometry_to_floorplan(odom_pose_m: Pose2D, floorplan_pose_px: Pose2D, pixels
     t = np.array([floorplan_pose_px.x, floorplan_pose_px.y]) - s * np.array(
         [c * odom_pose_m.x - si * odom_pose_m.y, si * odom_pose_m.x + c * odom_pose_m.y])
     return Similarity2D(s, rot, (float(t[0]), float(t[1])))
+
+
+@dataclass(frozen=True)
+class FloorplanToWorld:
+    """The affine map floorplan pixels -> world metres of an as-built world: ``x_w = sx * x_px``,
+    ``y_w = sy * y_px`` (no rotation, no reflection, no offset).
+
+    An exact extrusion has ``sx = sy = s``; a drawing whose X:Y ratio is off by ``delta`` has
+    ``sx = s (1 + delta/2)``, ``sy = s (1 - delta/2)`` (:meth:`with_aspect_error`), so the mean scale
+    ``(sx + sy) / 2`` stays ``s``.  Headings map as directions do: ``theta_w = atan2(sy sin theta_px,
+    sx cos theta_px)`` (the identity when ``sx = sy``).  The evaluator's one place for world <-> floorplan
+    conversions of points and poses (simulator side: the true scale is in it).
+    """
+
+    sx: float
+    sy: float
+
+    def __post_init__(self):
+        check_scale(self.sx)
+        check_scale(self.sy)
+
+    @staticmethod
+    def with_aspect_error(meters_per_pixel: float, aspect_error: float = 0.0) -> "FloorplanToWorld":
+        """``sx = s (1 + delta/2)``, ``sy = s (1 - delta/2)``: the X:Y ratio off by about ``delta``, the mean ``s``."""
+        s, d = check_scale(meters_per_pixel), float(aspect_error)
+        if not np.isfinite(d) or abs(d) >= 1.0:
+            raise FpreproError(f"aspect-ratio error must be a fraction in (-1, 1), got {aspect_error!r}")
+        if d == 0.0:
+            return FloorplanToWorld(s, s)
+        return FloorplanToWorld(s * (1.0 + d / 2.0), s * (1.0 - d / 2.0))
+
+    @property
+    def mean_scale(self) -> float:
+        """Metres per pixel averaged over x and y: the one "true scale" a similarity (one scale) can have."""
+        return (self.sx + self.sy) / 2.0
+
+    @property
+    def aspect_error(self) -> float:
+        return 2.0 * (self.sx - self.sy) / (self.sx + self.sy)
+
+    def to_world_m(self, points_px) -> np.ndarray:
+        """Floorplan-frame points ``(..., 2)`` (pixels) to world-frame points (metres)."""
+        return np.asarray(points_px, dtype=float) * np.array([self.sx, self.sy])
+
+    def to_floorplan_px(self, points_m) -> np.ndarray:
+        """World-frame points ``(..., 2)`` (metres) to floorplan-frame points (pixels)."""
+        return np.asarray(points_m, dtype=float) / np.array([self.sx, self.sy])
+
+    def poses_to_world_m(self, poses_px) -> np.ndarray:
+        """Poses ``(n, 3)`` (pixels, radians) in the floorplan frame to the world frame."""
+        return self._poses(poses_px, self.to_world_m, self.sx, self.sy)
+
+    def poses_to_floorplan_px(self, poses_m) -> np.ndarray:
+        """Poses ``(n, 3)`` (metres, radians) in the world frame to the floorplan frame."""
+        return self._poses(poses_m, self.to_floorplan_px, 1.0 / self.sx, 1.0 / self.sy)
+
+    @staticmethod
+    def _poses(poses, points, kx: float, ky: float) -> np.ndarray:
+        p = np.array(poses, dtype=float).reshape(-1, 3)
+        p[:, :2] = points(p[:, :2])
+        if kx != ky:
+            p[:, 2] = np.arctan2(ky * np.sin(p[:, 2]), kx * np.cos(p[:, 2]))
+        return p
+
+    def pose_to_world_m(self, pose: Pose2D) -> Pose2D:
+        return Pose2D(*map(float, self.poses_to_world_m(pose.as_array())[0]))
+
+    def pose_to_floorplan_px(self, pose: Pose2D) -> Pose2D:
+        return Pose2D(*map(float, self.poses_to_floorplan_px(pose.as_array())[0]))

@@ -89,11 +89,11 @@ def test_embree_and_pybullet_give_the_same_ranges(scene):
     env = load_environment()
     sc = env.scene(scene)
     with scene_simulation(scene) as sim:
-        s, lidar = sim.world.meters_per_pixel, sim.lidar
+        lidar = sim.lidar
         length = env.lidar.max_range - env.lidar.min_range
         rays = grazing = 0
-        for x, y in sc.route:
-            pose = Pose2D(x * s, y * s, 0.3)
+        for x, y in sim.world.snap_to_free(sc.route, env.robot.radius):
+            pose = sim.world.frame.pose_to_world_m(Pose2D(x, y, 0.3))       # the place in the as-built world
             start, _ = lidar.world_rays(pose, env.robot.sensor_height)
             d = lidar.rotated(pose)
             te = world_caster(sim.world, "embree").cast(start, d, length)

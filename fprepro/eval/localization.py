@@ -19,8 +19,10 @@ Beyond the paper: ``start="global"`` (no initial pose) and kidnapped recordings
 (``RouteSpec.kidnap_at_s``); the evaluator reports frames until the error stays below ``RECOVERY_M``.
 
 All start from the true initial pose with the same small noise (``START_STD``), converted into each
-method's frame.  Every method reports floorplan pixels; the evaluator converts to metres with the true
-scale.  ATE = RMSE of the position error, no alignment (the floorplan frame is the reference); RPE =
+method's frame.  Every method reports floorplan pixels; the evaluator converts them to world metres with
+the recording's drawing -> world map (``TruthStream.frame``: the true scale, and in an as-built world its
+aspect-ratio error; the local wall shifts are not part of it), and AMCL's "s = 1.0" is the mean of the x
+and y scales.  ATE = RMSE of the position error, no alignment (the floorplan frame is the reference); RPE =
 RMSE of the translation part of ``(Q_i^-1 Q_i+1)^-1 (P_i^-1 P_i+1)`` with one frame (0.1 s) between
 i and i+1 (evo's definition, :mod:`fprepro.eval.trajectory`).
 """
@@ -79,9 +81,7 @@ class Episode:
         return np.hypot(*(self.estimates_m()[:, :2] - self.rec.truth.poses_m[:, :2]).T)
 
     def estimates_m(self) -> np.ndarray:
-        out = self.estimates_px.copy()
-        out[:, :2] *= self.rec.truth.meters_per_pixel
-        return out
+        return self.rec.truth.frame.poses_to_world_m(self.estimates_px)
 
     def summary(self) -> dict:
         est, truth = self.estimates_m(), self.rec.truth.poses_m
@@ -156,9 +156,8 @@ def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: 
     if start == "global":
         loc.start_global()
     else:
-        p = start_pose_m(rec, seed)
-        s = rec.truth.meters_per_pixel              # the evaluator converts the start into the floorplan frame
-        loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
+        # the evaluator converts the start into the floorplan frame
+        loc.start_tracking(rec.truth.frame.pose_to_floorplan_px(start_pose_m(rec, seed)))
     poses, scales, scale_std, accepted, snaps = [], [], [], 0, {}
     for i, hyps in enumerate(setup.hypotheses(encoder)):
         out = loc.filter_step(hyps, rec.robot.increment(i))
@@ -177,9 +176,9 @@ def clutter_free_recording(rec: Recording, plan: Floorplan) -> Recording:
     """The recording with every raw slice replaced by the floorplan's virtual scan at the true pose (an
     evaluator-side oracle laser that sees the walls and nothing else): what AMCL would do without furniture."""
     mpp = rec.truth.meters_per_pixel
-    r = rec.robot
-    clean = virtual_ranges(plan.free, rec.truth.poses_m[:, :2] / mpp, beams=r.slice.shape[1],
-                           max_range=r.max_range / mpp, headings=rec.truth.poses_m[:, 2]) * mpp
+    r, px = rec.robot, rec.truth.poses_px()
+    clean = virtual_ranges(plan.free, px[:, :2], beams=r.slice.shape[1],
+                           max_range=r.max_range / mpp, headings=px[:, 2]) * mpp
     robot = replace(r, slice=clean.astype(np.float32), slice_hit=clean < 0.999 * r.max_range)
     return replace(rec, robot=robot)
 
@@ -200,18 +199,17 @@ def replay_amcl(rec: Recording, plan: Floorplan, s: float, seed: int = 0, li_jun
     if start == "global":
         amcl.init_global()
     else:
-        p = start_pose_m(rec, seed)
-        amcl.init_pose(Pose2D(p.x * s, p.y * s, p.theta))   # world metres -> AMCL's map frame (metres at res)
+        amcl.init_pose(_map_pose(rec, start_pose_m(rec, seed), res))   # world metres -> AMCL's map frame
     rng = np.random.default_rng([seed, 11])
     inside, resets, poses = np.zeros(len(li_junctions_px) if li_junctions_px is not None else 0, bool), 0, []
     for i in range(len(rec.robot)):
         amcl.update(rec.robot.increment(i).delta, rec.robot.slice_scan(i))
         if li_junctions_px is not None and len(li_junctions_px):
             true = rec.truth.poses_m[i]
-            near = np.hypot(*(li_junctions_px * true_mpp - true[:2]).T) <= LI_RADIUS_M
+            near = np.hypot(*(rec.truth.frame.to_world_m(li_junctions_px) - true[:2]).T) <= LI_RADIUS_M
             if (near & ~inside).any():                # entered a junction's disc: one correction per visit
                 noisy = true + rng.normal(0.0, 1.0, 3) * np.array(LI_RESET_STD)
-                amcl.init_pose(Pose2D(noisy[0] * s, noisy[1] * s, noisy[2]), std=LI_RESET_STD)
+                amcl.init_pose(_map_pose(rec, Pose2D(*noisy), res), std=LI_RESET_STD)
                 resets += 1
             inside = near
         e = amcl.estimate()
@@ -224,6 +222,12 @@ def replay_amcl(rec: Recording, plan: Floorplan, s: float, seed: int = 0, li_jun
     return Episode(method, s, np.array(poses), np.full(len(poses), res), rec, extra)
 
 
+def _map_pose(rec: Recording, pose_m: Pose2D, res: float) -> Pose2D:
+    """A world pose (metres) in AMCL's map frame: the drawing's pixels at ``res`` metres each."""
+    px = rec.truth.frame.pose_to_floorplan_px(pose_m)
+    return Pose2D(px.x * res, px.y * res, px.theta)
+
+
 def scene_route(name: str, profile: str = "quick", seed: int = 0, env: Environment | None = None,
                 kidnap_at_s: float | None = None) -> RouteSpec:
     """The declared localization route of a catalogue scene (its prefix in the quick profile), with the
@@ -233,7 +237,7 @@ def scene_route(name: str, profile: str = "quick", seed: int = 0, env: Environme
     if len(sc.route) < 2:
         raise FpreproError(f"scene {name} declares no localization route (route = [[x, y], ...] in scenes.toml)")
     return RouteSpec(name, sc.source, sc.route, sc.true_meters_per_pixel, sc.clutter, seed,
-                     PROFILE_FRAMES[profile], sc.wall_height, sc.odometry_scale, kidnap_at_s)
+                     PROFILE_FRAMES[profile], sc.wall_height, sc.odometry_scale, kidnap_at_s, sc.asbuilt)
 
 
 def run_method(setup: SceneSetup, method: str, scale: float | None, encoder: SceneEncoder, seed: int = 0,

@@ -7,14 +7,17 @@ perception steps, the agent (:class:`fprepro.navigation.agent.NavigationAgent`) 
 
 Pose source ``truth`` -- the paper's setting, ground-truth odometry: the evaluator hands the robot the
 true odometry increments, its true pose in the floorplan frame and the true scale (a privilege, labelled
-as such in Table III).  Pose source ``estimated`` -- beyond the paper, the whole scaleless system: noisy
+as such in Table III); in an as-built world (:func:`fprepro.sim.world.as_built_free`) that is the true
+world pose mapped into the drawing by the world's affine map (``World.frame``) and the mean of its x and
+y scales.  Pose source ``estimated`` -- beyond the paper, the whole scaleless system: noisy
 odometry, and the pose and scale of the robot's own localizer (III-C, :class:`ScalelessLocalizer`); the
 evaluator gives it only each route's start pose in floorplan pixels (the task's), never the scale.
 
 Success: the robot stops within ``goal_tolerance`` (two robot radii) of the goal within a time budget of
 ``3 x`` the shortest path at ``v_max`` plus ``BUDGET_MARGIN_S``; a robot stuck against clutter fails by
 timeout.  ``SPL = 1/N sum S_i l_i / max(p_i, l_i)`` with ``l_i`` the geodesic shortest path on the true
-free space with clutter, eroded by the robot radius (``skimage.graph.MCP_Geometric``), and ``p_i`` the
+free space with clutter (the as-built building's, on the world grid; start and goal in drawing pixels
+mapped there by ``World.frame``), eroded by the robot radius (``skimage.graph.MCP_Geometric``), and ``p_i`` the
 driven path; ``SPL_first`` is the first route's.
 """
 from __future__ import annotations
@@ -119,9 +122,9 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
     (simulator and robot side; ``python -m fprepro bench sim``)."""
     mpp = sim.world.meters_per_pixel
     start_px, goal_px = np.asarray(start_px, float), np.asarray(goal_px, float)
-    shortest = geodesic_m(robot_cspace(sim, env.robot.radius), start_px, goal_px, mpp)
+    shortest = geodesic_m(robot_cspace(sim, env.robot.radius), *sim.world.grid_cells([start_px, goal_px]), mpp)
     heading = float(np.arctan2(goal_px[1] - start_px[1], goal_px[0] - start_px[0]))
-    sim.teleport(Pose2D(start_px[0] * mpp, start_px[1] * mpp, heading))
+    sim.teleport(sim.world.frame.pose_to_world_m(Pose2D(start_px[0], start_px[1], heading)))
     sim.observe()                                             # drop the odometry of the teleport
     perception = Perception.from_environment(env)
     if localizer is None:
@@ -140,19 +143,18 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
             obs = Observation(obs.cloud, OdometryIncrement(relative_pose(true, prev)), obs.stamp)
         result = perception.step(obs, waypoints=agent.method == "ours" and k % WAYPOINT_EVERY == 0)
         if localizer is None:
-            pose_px, ppm = Pose2D(true.x / mpp, true.y / mpp, true.theta), 1.0 / mpp
+            pose_px, ppm = sim.world.frame.pose_to_floorplan_px(true), 1.0 / mpp    # truth: the mean scale
         else:
             est = localizer.step(result.outer_boundary, obs.odometry)
             pose_px, ppm = est.pose, est.pixels_per_meter
         plans = agent.plans
         v, w, arrived = agent.step(t, result, obs.cloud, pose_px, ppm, goal_px)
-        traj.append((true.x / mpp, true.y / mpp))
+        traj.append(tuple(sim.world.frame.to_floorplan_px(true.xy)))
         if agent.plans != plans and agent.path_odom is not None:      # for figures: the plan in the true frame
-            to_true = odometry_to_floorplan(result.odom, Pose2D(true.x / mpp, true.y / mpp, true.theta), 1.0 / mpp)
+            to_true = odometry_to_floorplan(result.odom, sim.world.frame.pose_to_floorplan_px(true), 1.0 / mpp)
             replans.append((t, to_true.apply(agent.path_odom)))
         if arrived:
-            success = bool(np.hypot(true.x / mpp - goal_px[0], true.y / mpp - goal_px[1]) * mpp
-                           <= agent.nav.goal_tolerance)
+            success = bool(np.hypot(*(true.xy - sim.world.frame.to_world_m(goal_px))) <= agent.nav.goal_tolerance)
             break
         sim.command(v, w)
         nxt = sim.robot.pose
@@ -186,7 +188,9 @@ def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Envi
             prepared = PreparedFloorplan.build(plan, encoder, interpretation=it)   # after H copied the FTG
         localizer = ScalelessLocalizer(prepared, encoder, np.random.default_rng([seed, 31]))
     out = []
-    with make_simulation(plan, sc.true_meters_per_pixel, None, sc.clutter, seed, env, sc.wall_height) as sim:
+    with make_simulation(plan, sc.true_meters_per_pixel, None, sc.clutter, seed, env, sc.wall_height,
+                         asbuilt=sc.asbuilt) as sim:
+        routes = sim.world.snap_to_free(np.reshape(routes, (-1, 2)), env.robot.radius).reshape(-1, 2, 2)  # as built
         for i, (start, goal) in enumerate(routes):
             out.append(run_route(sim, agent, env, start, goal, seed, localizer, step_times))
             if progress:

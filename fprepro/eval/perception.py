@@ -21,7 +21,7 @@ import numpy as np
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan, clearance
 from fprepro.floorplan.raycast import virtual_scans
-from fprepro.geometry import Pose2D, check_scale, pose_meters_to_pixels, pose_pixels_to_meters
+from fprepro.geometry import Pose2D, check_scale, pose_pixels_to_meters
 from fprepro.perception.pipeline import Perception
 from fprepro.scan import Scan, scan_iou
 from fprepro.sim.config import floorplan_for, load_environment
@@ -34,7 +34,7 @@ ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
 def floorplan_scan_at_truth(plan: Floorplan, truth: GroundTruth, beams: int, clearance=None) -> Scan:
     """The floorplan's virtual scan at the true pose, in metres, in the sensor's heading frame."""
-    px = pose_meters_to_pixels(truth.pose, truth.meters_per_pixel)
+    px = truth.pose_px
     scan = virtual_scans(plan.free, np.array([[px.x, px.y]]), beams, clearance=clearance,
                          headings=np.array([px.theta]))[0]
     return scan.scaled(truth.meters_per_pixel, "m")

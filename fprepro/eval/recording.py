@@ -8,7 +8,10 @@ are stored apart:
 - :class:`RobotStream` -- what the robot side may read: per frame the outer boundary (III-B.2), the
   raw horizontal slice as a 2-D laser scan (metres, sensor frame, 360 beams), the noisy odometry
   increment (metres, radians, in the previous odometry pose's frame) and the time stamp;
-- :class:`TruthStream` -- the evaluator's: true poses (world metres) and the true metres per pixel.
+- :class:`TruthStream` -- the evaluator's: true poses (world metres), the true metres per pixel (the mean of
+  the x and y scales of an as-built world) and ``frame``, the world's drawing -> world map
+  (:class:`~fprepro.geometry.FloorplanToWorld`: the affine part of the as-built perturbation, which is how
+  every method's estimate, in drawing pixels, is compared with the truth).
 
 Every method replays the same frames, so Table II compares methods on identical data, and a method
 reruns in seconds.  Recordings are cached under ``FPREPRO_CACHE/recordings`` by a key of the config
@@ -29,14 +32,14 @@ from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.io import Floorplan
 from fprepro.floorplan import cleanup
 from fprepro.floorplan.sources import RAW, open_floorplan
-from fprepro.geometry import Pose2D, pixels_to_meters
+from fprepro.geometry import FloorplanToWorld, Pose2D
 from fprepro.perception import boundary as boundary_module
 from fprepro.perception.boundary import outer_boundary, raw_slice
 from fprepro.paths import REPO, cache_dir, code_version, config_hash, file_sha256
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
 from fprepro.sim import driver, lidar, robot, simulation, world
-from fprepro.sim.config import ClutterSpec, Environment, load_environment
+from fprepro.sim.config import EXACT, AsBuiltSpec, ClutterSpec, Environment, load_environment
 from fprepro.sim.driver import PathFollower, route
 from fprepro.sim.simulation import make_simulation
 from fprepro.sim.world import configuration_space
@@ -60,6 +63,7 @@ class RouteSpec:
     wall_height: float = 2.6
     odometry_scale: float = 1.0          # multiplies alpha1..alpha4 (the office stand-in uses 3)
     kidnap_at_s: float | None = None     # teleport the robot ahead along its route at this time (no odometry)
+    asbuilt: AsBuiltSpec = EXACT         # the building against its drawing (fprepro.sim.world.as_built_free)
 
 
 @dataclass
@@ -90,11 +94,21 @@ class RobotStream:
 
 @dataclass
 class TruthStream:
-    """Evaluator side: true poses ``(n, 3)`` in world metres and radians, and the true metres per pixel."""
+    """Evaluator side: true poses ``(n, 3)`` in world metres and radians, the true (mean) metres per pixel and
+    the drawing -> world map (``frame``; default: the exact extrusion at ``meters_per_pixel``)."""
 
     poses_m: np.ndarray
     meters_per_pixel: float
     kidnap_frame: int | None = None      # first frame after the teleport (None: not kidnapped)
+    frame: FloorplanToWorld | None = None
+
+    def __post_init__(self):
+        if self.frame is None:
+            self.frame = FloorplanToWorld(self.meters_per_pixel, self.meters_per_pixel)
+
+    def poses_px(self) -> np.ndarray:
+        """The true poses in the drawing's pixels ``(n, 3)``."""
+        return self.frame.poses_to_floorplan_px(self.poses_m)
 
 
 @dataclass
@@ -135,7 +149,7 @@ def route_start(places_px) -> Pose2D:
 def route_follower(sim, places_px, radius: float) -> PathFollower:
     """The scripted driver for a route: the collision-free path from the robot through the places after
     the first (world metres), followed with :data:`DRIVER_LOOKAHEAD_M`."""
-    places_m = pixels_to_meters(np.asarray(places_px, float)[1:], sim.world.meters_per_pixel)
+    places_m = sim.world.frame.to_world_m(sim.world.snap_to_free(np.asarray(places_px, float)[1:], radius))
     return PathFollower(drive_path(sim, places_m, radius), lookahead=DRIVER_LOOKAHEAD_M)
 
 
@@ -160,7 +174,7 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
     rows = {k: [] for k in ("stamps", "outer", "outer_hit", "slice", "slice_hit", "odometry", "truth")}
     p = env.perception
     with make_simulation(_plan(spec), spec.meters_per_pixel, route_start(spec.places_px), spec.clutter, spec.seed, env,
-                         spec.wall_height) as sim:
+                         spec.wall_height, asbuilt=spec.asbuilt) as sim:
         follower = route_follower(sim, spec.places_px, env.robot.radius)
         sim.observe()                                   # frame 0 resets the odometry; it is not recorded
         blocked, kidnap_frame = False, None
@@ -181,7 +195,7 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
             for k, val in (("stamps", obs.stamp), ("outer", ob.ranges), ("outer_hit", ob.hit), ("slice", rs.ranges),
                            ("slice_hit", rs.hit), ("odometry", (d.x, d.y, d.theta)), ("truth", sim.robot.pose.as_array())):
                 rows[k].append(val)
-        max_range = float(env.lidar.max_range)
+        max_range, frame = float(env.lidar.max_range), sim.world.frame
     if len(rows["stamps"]) < 2:
         raise FpreproError(f"{spec.name}: the route gave fewer than two frames")
     if spec.kidnap_at_s is not None and kidnap_frame is None:
@@ -190,7 +204,7 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
     rec = Recording(spec, RobotStream(np.array(rows["stamps"]), np.array(rows["outer"], np.float32),
                                       np.array(rows["outer_hit"]), np.array(rows["slice"], np.float32),
                                       np.array(rows["slice_hit"]), np.array(rows["odometry"]), max_range),
-                    TruthStream(np.array(rows["truth"]), spec.meters_per_pixel, kidnap_frame), key)
+                    TruthStream(np.array(rows["truth"]), spec.meters_per_pixel, kidnap_frame, frame), key)
     if cache:
         _save(path, rec)
     return rec
@@ -205,7 +219,7 @@ def _save(path, rec: Recording) -> None:
     tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")   # one per process: sweep workers record in parallel
     np.savez_compressed(tmp, stamps=r.stamps, outer=r.outer, outer_hit=r.outer_hit, slice=r.slice,
                         slice_hit=r.slice_hit, odometry=r.odometry, max_range=r.max_range,
-                        truth=t.poses_m, meters_per_pixel=t.meters_per_pixel,
+                        truth=t.poses_m, meters_per_pixel=t.meters_per_pixel, frame=(t.frame.sx, t.frame.sy),
                         kidnap_frame=-1 if t.kidnap_frame is None else t.kidnap_frame)
     tmp.replace(path)
 
@@ -215,8 +229,9 @@ def _load(path, spec: RouteSpec, key: str) -> Recording:
     robot_stream = RobotStream(z["stamps"], z["outer"], z["outer_hit"], z["slice"], z["slice_hit"], z["odometry"],
                                float(z["max_range"]))
     k = int(z["kidnap_frame"])
-    return Recording(spec, robot_stream, TruthStream(z["truth"], float(z["meters_per_pixel"]), None if k < 0 else k),
-                     key)
+    frame = FloorplanToWorld(*map(float, z["frame"]))
+    return Recording(spec, robot_stream, TruthStream(z["truth"], float(z["meters_per_pixel"]), None if k < 0 else k,
+                                                     frame), key)
 
 
 def kidnap_pose(sim, path_m: np.ndarray, index: int) -> tuple[Pose2D, int]:
@@ -240,14 +255,14 @@ def kidnap_pose(sim, path_m: np.ndarray, index: int) -> tuple[Pose2D, int]:
 
 
 def reachable_cells(sim, margin: float = 0.1) -> np.ndarray:
-    """Floorplan cells (pixels) where the robot fits with ``margin`` to spare, in the largest connected part
-    of the cluttered free space (simulator truth: the route generator may use it, the robot may not)."""
+    """Drawing pixels where the robot fits with ``margin`` to spare, in the largest connected part of the
+    building's cluttered free space (simulator truth: the route generator may use it, the robot may not)."""
     s = sim.world.meters_per_pixel
     cs = configuration_space(sim.world.free_with_clutter(), (sim.robot.spec.radius + margin) / s)
     labels, k = ndimage.label(cs)
     if k == 0:
         raise FpreproError(f"{sim.world.plan.name}: no route possible, no free space fits the robot")
-    return labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+    return sim.world.in_drawing(labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:])))
 
 
 def generated_route(graph: nx.Graph, reachable: np.ndarray, places: int = 6, seed: int = 0) -> list[tuple[float, float]]:

@@ -56,11 +56,11 @@ def world_observations(scene: str, n: int, seed: int = 0, beams: int = 360,
         s = sim.world.meters_per_pixel
         for pose in tqdm(sample_free_poses(sim.world, env.robot.radius, n, rng), desc=f"{scene} observations",
                          disable=not progress, leave=False):
-            sim.teleport(pose_pixels_to_meters(pose, s))
+            sim.teleport(pose_m := pose_pixels_to_meters(pose, s))          # world grid -> world metres
             cloud = sim.observe().cloud
             scans.append(outer_boundary(cloud, beams, env.perception.boundary_min_height,
                                         env.perception.boundary_max_height))
-            xy.append((pose.x, pose.y))
+            xy.append(tuple(sim.world.frame.to_floorplan_px(pose_m.xy)))   # the true position in the drawing
     return np.array(xy, float), scans
 
 

@@ -5,7 +5,9 @@ height), the VLP-16-like LiDAR, the odometry noise (Probabilistic Robotics,
 ``sample_motion_model_odometry``, alpha1..alpha4) and the robot-side perception
 settings (III-B).  ``environment/scenes.toml`` is the scene catalogue: per scene
 its floorplan source, true metres-per-pixel, wall height, clutter seed and
-density, start poses.  Read with the standard library's ``tomllib``; every
+density, start poses, and the as-built error of the world against its drawing
+(``[asbuilt]``, :class:`AsBuiltSpec`; beyond the paper, ``shared/DESIGN.md``
+"The drawing is not the building").  Read with the standard library's ``tomllib``; every
 number is typed and checked here, once.
 """
 from __future__ import annotations
@@ -60,6 +62,31 @@ class ClutterSpec:
 
 
 @dataclass(frozen=True)
+class AsBuiltSpec:
+    """How the simulated building differs from its drawing (:func:`fprepro.sim.world.as_built_free`).
+
+    ``aspect_error`` (delta, a fraction): the world's x scale is ``s (1 + delta/2)`` and its y scale
+    ``s (1 - delta/2)`` metres per pixel, ``s`` the scene's ``true_meters_per_pixel`` (their mean);
+    ``wall_shift_m``: the standard deviation of a smooth seeded displacement of the walls (each
+    component a Gaussian random field of correlation length ``wall_shift_length_m``, so a room side
+    moves by about one offset and the next room by another); ``seed``: the field's seed.
+    All zero: the world is the drawing extruded exactly.
+    """
+
+    aspect_error: float = 0.0
+    wall_shift_m: float = 0.0
+    wall_shift_length_m: float = 3.0
+    seed: int = 0
+
+    @property
+    def exact(self) -> bool:
+        return self.aspect_error == 0.0 and self.wall_shift_m == 0.0
+
+
+EXACT = AsBuiltSpec()
+
+
+@dataclass(frozen=True)
 class SceneSpec:
     """One catalogue entry; ``true_meters_per_pixel`` is for the simulator and evaluator only."""
 
@@ -76,6 +103,7 @@ class SceneSpec:
     standin: str | None = None        # the paper's real-world column this scene stands in for (Table II)
     odometry_scale: float = 1.0       # multiplies the odometry noise alphas on this scene's routes
     nav_routes: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = ()   # Table III: (start, goal) px
+    asbuilt: AsBuiltSpec = EXACT      # the building against its drawing (simulator and evaluator only)
 
 
 @dataclass(frozen=True)
@@ -143,7 +171,7 @@ def _kinds(table: dict) -> tuple[FurnitureKind, ...]:
 
 SCENE_KEYS = {"source", "true_meters_per_pixel", "wall_height", "ceiling", "clutter_seed", "clutter_density",
               "clutter_tall_fraction", "clutter_wall_gap", "clutter_attempts", "start_poses", "evaluation",
-              "paper_scene", "route", "standin", "odometry_scale", "nav_routes"}
+              "paper_scene", "route", "standin", "odometry_scale", "nav_routes", "asbuilt_seed"}
 
 
 def _odometry_scale(value, where: str) -> float:
@@ -153,7 +181,18 @@ def _odometry_scale(value, where: str) -> float:
     return v
 
 
-def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpec:
+def check_asbuilt(a: AsBuiltSpec, where: str) -> AsBuiltSpec:
+    """Refuse an as-built error outside what a drawing can be off by, with one line."""
+    if not (np.isfinite(a.aspect_error) and 0.0 <= a.aspect_error < 0.5):
+        raise FpreproError(f"{where}: aspect_error must be a fraction in [0, 0.5), got {a.aspect_error!r}")
+    if not (np.isfinite(a.wall_shift_m) and 0.0 <= a.wall_shift_m <= 0.5):
+        raise FpreproError(f"{where}: wall_shift_m must be in [0, 0.5] m, got {a.wall_shift_m!r}")
+    if not (np.isfinite(a.wall_shift_length_m) and a.wall_shift_length_m > 0):
+        raise FpreproError(f"{where}: wall_shift_length_m must be positive, got {a.wall_shift_length_m!r}")
+    return a
+
+
+def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec, asbuilt: AsBuiltSpec) -> SceneSpec:
     where = f"scenes.toml [scenes.{name}]"
     unknown = set(t) - SCENE_KEYS
     if unknown:
@@ -173,7 +212,8 @@ def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec) -> SceneSpe
     return SceneSpec(name, str(t["source"]), check_scale(t["true_meters_per_pixel"]),
                      float(merged.get("wall_height", 2.6)), bool(merged.get("ceiling", True)), c, poses,
                      route, bool(t.get("evaluation", False)), t.get("paper_scene"), t.get("standin"),
-                     _odometry_scale(t.get("odometry_scale", 1.0), where), nav)
+                     _odometry_scale(t.get("odometry_scale", 1.0), where), nav,
+                     replace(asbuilt, seed=int(t.get("asbuilt_seed", c.seed))))   # default: the clutter seed
 
 
 def _mppi(r: dict, radius: float) -> MppiConfig:
@@ -197,7 +237,8 @@ def load_environment(root: Path | str = ENVIRONMENT) -> Environment:
                           tall_fraction=float(defaults.get("clutter_tall_fraction", 0.35)),
                           wall_gap=float(defaults.get("clutter_wall_gap", 0.03)),
                           attempts=int(defaults.get("clutter_attempts", 400)), kinds=kinds)
-    scenes = {n: _scene(n, t, defaults, clutter) for n, t in s.get("scenes", {}).items()}
+    asbuilt = check_asbuilt(_typed(AsBuiltSpec, s.get("asbuilt", {}), "scenes.toml [asbuilt]"), "scenes.toml [asbuilt]")
+    scenes = {n: _scene(n, t, defaults, clutter, asbuilt) for n, t in s.get("scenes", {}).items()}
     env = Environment(_typed(RobotSpec, r.get("robot", {}), "robot.toml [robot]"),
                       _typed(LidarSpec, r.get("lidar", {}), "robot.toml [lidar]"),
                       _typed(OdometryNoise, r.get("odometry", {}), "robot.toml [odometry]"),

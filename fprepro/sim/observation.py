@@ -8,13 +8,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fprepro.geometry import Pose2D
+from fprepro.geometry import FloorplanToWorld, Pose2D
 
 
 @dataclass(frozen=True)
 class GroundTruth:
-    """The evaluator's view: true pose (world metres), true metres-per-pixel, the plan's name."""
+    """The evaluator's view: true pose (world metres), true metres-per-pixel (the mean of the x and y scales of
+    an as-built world), the plan's name, and ``frame``, the drawing -> world map (its affine part)."""
 
     pose: Pose2D
     meters_per_pixel: float
     plan_name: str
+    frame: FloorplanToWorld
+
+    @property
+    def pose_px(self) -> Pose2D:
+        """The true pose in the drawing's pixels."""
+        return self.frame.pose_to_floorplan_px(self.pose)

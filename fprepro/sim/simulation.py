@@ -4,6 +4,10 @@
 the robot, ``observe`` returns an :class:`~fprepro.sensors.Observation`
 (point cloud in the sensor frame, odometry increment) for the robot side, and
 ``ground_truth`` returns the true pose and scale for the evaluator only.
+
+Poses handed in (``start``) are in the drawing's pixels and go into the world through the world's
+:class:`~fprepro.geometry.FloorplanToWorld` (``World.frame``); :func:`sample_free_poses` samples the
+building itself, so its poses are on the world grid (cells of ``meters_per_pixel`` metres).
 """
 from __future__ import annotations
 
@@ -16,7 +20,7 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D, check_scale, pose_pixels_to_meters
 from fprepro.memory import keep_freed_memory
-from fprepro.sim.config import ClutterSpec, Environment, SceneSpec, floorplan_for, load_environment
+from fprepro.sim.config import EXACT, AsBuiltSpec, ClutterSpec, Environment, SceneSpec, floorplan_for, load_environment
 from fprepro.sim.lidar import Lidar
 from fprepro.sensors import Observation
 from fprepro.sim.observation import GroundTruth
@@ -50,8 +54,8 @@ class Simulation:
         return Observation(cloud, self.robot.take_odometry(), self.time)
 
     def ground_truth(self) -> GroundTruth:
-        """For the evaluator only: true pose (world metres) and true metres-per-pixel."""
-        return GroundTruth(self.robot.pose, self.world.meters_per_pixel, self.world.plan.name)
+        """For the evaluator only: true pose (world metres), true (mean) metres-per-pixel, drawing -> world."""
+        return GroundTruth(self.robot.pose, self.world.meters_per_pixel, self.world.plan.name, self.world.frame)
 
     def teleport(self, pose: Pose2D) -> None:
         """Put the robot at a world pose (metres) without odometry; refused inside an obstacle."""
@@ -72,16 +76,23 @@ class Simulation:
 
 def make_simulation(plan: Floorplan, meters_per_pixel: float, start: Pose2D | None = None,
                     clutter: ClutterSpec | None = None, seed: int = 0, env: Environment | None = None,
-                    wall_height: float = 2.6, ceiling: bool = True, pieces=None) -> Simulation:
-    """A simulation of ``plan`` at true scale; ``start`` in floorplan pixels (default: a seeded free pose)."""
+                    wall_height: float = 2.6, ceiling: bool = True, pieces=None,
+                    asbuilt: AsBuiltSpec = EXACT) -> Simulation:
+    """A simulation of ``plan``'s as-built building (``asbuilt``; default the exact extrusion) at true scale;
+    ``start`` in drawing pixels (default: a seeded free pose of the building)."""
     env = env or load_environment()
     s = check_scale(meters_per_pixel)
     keep_freed_memory()                  # every frame allocates and frees the same temporaries (fprepro.memory)
-    world = build_world(plan, s, clutter, wall_height, ceiling, env.robot.radius, pieces)
+    world = build_world(plan, s, clutter, wall_height, ceiling, env.robot.radius, pieces, asbuilt)
     rng = np.random.default_rng(seed)
     if start is None:
         start = sample_free_poses(world, env.robot.radius, 1, rng)[0]
-    robot = Robot(world, env.robot, pose_pixels_to_meters(start, s), env.odometry, np.random.default_rng(rng.integers(2**32)))
+        start_m = pose_pixels_to_meters(start, s)                  # world grid -> world metres
+    else:
+        if not world.asbuilt.exact:          # the building may block what the drawing shows free: nearest free cell
+            start = Pose2D(*world.snap_to_free([start.xy], env.robot.radius)[0], start.theta)
+        start_m = world.frame.pose_to_world_m(start)
+    robot = Robot(world, env.robot, start_m, env.odometry, np.random.default_rng(rng.integers(2**32)))
     sim = Simulation(world, robot, Lidar(env.lidar, np.random.default_rng(rng.integers(2**32))), env)
     if robot.collides(robot.pose):
         sim.close()
@@ -91,19 +102,21 @@ def make_simulation(plan: Floorplan, meters_per_pixel: float, start: Pose2D | No
 
 def scene_simulation(name: str, start_index: int = 0, seed: int = 0, env: Environment | None = None,
                      clutter_density: float | None = None) -> Simulation:
-    """A simulation of a catalogue scene from one of its start poses (a sampled one if it has none)."""
+    """A simulation of a catalogue scene (its as-built building) from one of its start poses (a sampled one
+    if it has none)."""
     env = env or load_environment()
     scene: SceneSpec = env.scene(name)
     clutter = scene.clutter if clutter_density is None else \
         ClutterSpec(**{**scene.clutter.__dict__, "density": float(clutter_density)})
     start = scene.start_poses[start_index] if start_index < len(scene.start_poses) else None
     return make_simulation(floorplan_for(scene), scene.true_meters_per_pixel, start, clutter, seed, env,
-                           scene.wall_height, scene.ceiling)
+                           scene.wall_height, scene.ceiling, asbuilt=scene.asbuilt)
 
 
 def sample_free_poses(world: World, radius: float, n: int, rng: np.random.Generator,
                       margin: float = 0.05) -> list[Pose2D]:
-    """``n`` seeded poses (floorplan pixels) in the largest reachable part of the free space with clutter."""
+    """``n`` seeded poses on the world grid (cells of ``meters_per_pixel`` m; the drawing's pixels for an exact
+    extrusion) in the largest reachable part of the building's free space with clutter."""
     s = world.meters_per_pixel
     cs = configuration_space(world.free_with_clutter(), (radius + margin) / s)
     labels, k = ndimage.label(cs)

@@ -1,4 +1,4 @@
-"""The simulated world: a floorplan extruded at its true scale, plus clutter (paper IV).
+"""The simulated world: a floorplan's as-built building at its true scale, plus clutter (paper IV).
 
 The paper's robot lives in Habitat on HM3D; the kit's lives in a pybullet
 DIRECT world built here from any floorplan and a true metres-per-pixel ``s``
@@ -11,6 +11,14 @@ that only the simulator and the evaluator know (``shared/DESIGN.md``):
   quads, not a box per pixel.  The floorplan frame maps to the world frame by
   ``x_w = s * x_px``, ``y_w = s * y_px`` (:mod:`fprepro.geometry`), so a wall
   face at pixel boundary ``x_px = c`` stands at ``x_w = s * c``.
+- **As built** (beyond the paper; ``shared/DESIGN.md`` "The drawing is not the building"): the
+  walls are extruded from :func:`as_built_free`, the drawing resampled onto the **world grid** (cells
+  of ``s`` metres from the world origin) through a known affine map, an aspect-ratio error ``delta``
+  (``x_w = s (1 + delta/2) x_px``, ``y_w = s (1 - delta/2) y_px``,
+  :class:`fprepro.geometry.FloorplanToWorld`, ``World.frame``), and a smooth seeded displacement of
+  the walls (:func:`wall_displacement`), local and not part of that map.  Every simulator-side mask
+  (``World.free``, clutter, configuration space, the driver's routes) lives on the world grid; with
+  zero perturbation the world grid is the drawing's pixel grid and the world the exact extrusion.
 - **Floor** and an optional flat **ceiling** at ``wall_height``.
 - ``World.mesh``: every surface a LiDAR ray can stop at (the wall faces, the
   floor and ceiling slabs, every clutter box as 12 triangles) as one triangle
@@ -38,8 +46,8 @@ from scipy import ndimage
 from fprepro.console import quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan, clearance
-from fprepro.geometry import check_scale, pixels_to_meters
-from fprepro.sim.config import ClutterSpec, FurnitureKind
+from fprepro.geometry import FloorplanToWorld, check_scale, pixels_to_meters
+from fprepro.sim.config import EXACT, AsBuiltSpec, ClutterSpec, FurnitureKind
 
 FLOOR_THICKNESS = 0.1
 WALL_RGBA = (0.55, 0.55, 0.6, 1.0)
@@ -135,6 +143,51 @@ def cap_mesh(rects_m: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
                       np.stack([x1, y1, zz], 1), np.stack([x0, y1, zz], 1)], axis=1).reshape(-1, 3)
     base = 4 * np.arange(x0.size)[:, None]
     return verts, (base + np.array([0, 1, 2, 0, 2, 3])[None, :]).ravel().astype(np.int32)
+
+
+# ---------------------------------------------------------------- as built
+def wall_displacement(shape: tuple[int, int], cell_m: float, spec: AsBuiltSpec) -> np.ndarray:
+    """A smooth seeded displacement ``(2, h, w)`` (metres, x then y) at the centres of a world grid.
+
+    Each component is white noise on a lattice of ``wall_shift_length_m / 4`` smoothed by a Gaussian of
+    ``wall_shift_length_m``, scaled to standard deviation ``wall_shift_m`` and interpolated bilinearly:
+    walls within a room's length move by about one offset, walls farther apart independently.
+    """
+    if spec.wall_shift_m == 0:
+        return np.zeros((2, *shape))
+    lattice, sigma, pad = spec.wall_shift_length_m / 4.0, 4.0, 16     # lattice cells; pad: the kernel's reach
+    coarse = (int(np.ceil(shape[0] * cell_m / lattice)) + 2 + 2 * pad, int(np.ceil(shape[1] * cell_m / lattice)) + 2 + 2 * pad)
+    noise = np.random.default_rng([spec.seed, 23]).standard_normal((2, *coarse))
+    # a Gaussian of sigma cells leaves white noise with std 1 / (2 sqrt(pi) sigma): scaled to wall_shift_m
+    smooth = np.stack([ndimage.gaussian_filter(n, sigma) for n in noise]) * (spec.wall_shift_m * 2 * np.sqrt(np.pi) * sigma)
+    rows, cols = np.mgrid[0:shape[0], 0:shape[1]]
+    at = np.stack([(rows + 0.5) * cell_m / lattice + pad, (cols + 0.5) * cell_m / lattice + pad])
+    return np.stack([ndimage.map_coordinates(c, at, order=1, mode="nearest") for c in smooth])
+
+
+def as_built_free(free: np.ndarray, meters_per_pixel: float, spec: AsBuiltSpec = EXACT
+                  ) -> tuple[np.ndarray, FloorplanToWorld]:
+    """The building's free mask on the world grid (cells of ``meters_per_pixel`` metres) and the affine
+    map drawing -> world (:meth:`FloorplanToWorld.with_aspect_error`).
+
+    A world cell centre ``w`` shows the drawing at ``A^-1 (w - d(w))`` (``A`` the affine map, ``d``
+    :func:`wall_displacement`), nearest pixel; outside the drawing is occupied.  ``spec`` all zero:
+    the drawing itself, unchanged.
+    """
+    s = check_scale(meters_per_pixel)
+    frame = FloorplanToWorld.with_aspect_error(s, spec.aspect_error)
+    free = np.asarray(free, bool)
+    if spec.exact:
+        return free, frame
+    h, w = free.shape
+    shape = (max(1, int(round(h * frame.sy / s))), max(1, int(round(w * frame.sx / s))))
+    rows, cols = np.mgrid[0:shape[0], 0:shape[1]]
+    world = np.stack([(cols + 0.5) * s, (rows + 0.5) * s], axis=-1) - np.moveaxis(wall_displacement(shape, s, spec), 0, -1)
+    px = np.floor(frame.to_floorplan_px(world)).astype(int)
+    inside = (px[..., 0] >= 0) & (px[..., 0] < w) & (px[..., 1] >= 0) & (px[..., 1] < h)
+    out = np.zeros(shape, bool)
+    out[inside] = free[px[..., 1][inside], px[..., 0][inside]]
+    return out, frame
 
 
 # ---------------------------------------------------------------- clutter placement
@@ -270,10 +323,11 @@ def place_clutter(free: np.ndarray, meters_per_pixel: float, robot_radius: float
 # ---------------------------------------------------------------- the pybullet world
 @dataclass
 class World:
-    """A pybullet DIRECT world built from a floorplan at its true scale.
+    """A pybullet DIRECT world built from a floorplan's as-built building at its true scale.
 
-    Ground truth: only the simulator and the evaluator read ``meters_per_pixel``,
-    ``plan`` and ``clutter``.
+    Ground truth: only the simulator and the evaluator read ``meters_per_pixel`` (the world grid's cell,
+    the mean of the x and y scales), ``frame`` (drawing pixels <-> world metres, the evaluator's one
+    conversion), ``free`` (the building on the world grid), ``plan`` and ``clutter``.
     """
 
     client: BulletClient
@@ -288,6 +342,15 @@ class World:
     triangles: int
     mesh: tuple[np.ndarray, np.ndarray] = field(repr=False, default=None)   # every surface a ray can hit
     casters: dict = field(repr=False, default_factory=dict)   # the LiDAR's ray casters by backend (sim.lidar)
+    free: np.ndarray = field(repr=False, default=None)        # the building's free mask on the world grid
+    frame: FloorplanToWorld = None                            # drawing pixels -> world metres (affine part)
+    asbuilt: AsBuiltSpec = EXACT
+
+    def __post_init__(self):
+        if self.free is None:
+            self.free = np.asarray(self.plan.free, bool)
+        if self.frame is None:
+            self.frame = FloorplanToWorld(self.meters_per_pixel, self.meters_per_pixel)
 
     @property
     def obstacle_bodies(self) -> list[int]:
@@ -297,12 +360,46 @@ class World:
     @property
     def extent(self) -> tuple[float, float]:
         """World size ``(x, y)`` in metres."""
-        h, w = self.plan.shape
+        h, w = self.free.shape
         return (w * self.meters_per_pixel, h * self.meters_per_pixel)
 
     def free_with_clutter(self) -> np.ndarray:
-        """The floorplan's free mask minus clutter footprints (pixels), the simulator's truth."""
-        return self.plan.free & ~clutter_mask(self.clutter, self.meters_per_pixel, self.plan.shape)
+        """The building's free mask minus clutter footprints (world grid), the simulator's truth."""
+        return self.free & ~clutter_mask(self.clutter, self.meters_per_pixel, self.free.shape)
+
+    def grid_cells(self, points_px) -> np.ndarray:
+        """Drawing points ``(..., 2)`` (pixels) as world-grid coordinates (cells, x = column)."""
+        return self.frame.to_world_m(points_px) / self.meters_per_pixel
+
+    def snap_to_free(self, points_px, radius_m: float, max_m: float = 1.0) -> np.ndarray:
+        """Drawing points ``(n, 2)`` (pixels) where the robot of ``radius_m`` does not fit in the building (an
+        as-built wall or a piece of furniture on the spot the drawing shows free) moved to the nearest world-grid
+        cell where it fits, within ``max_m``; the others unchanged.  Drawing pixels out."""
+        pts = np.array(points_px, float).reshape(-1, 2)
+        cs = configuration_space(self.free_with_clutter(), radius_m / self.meters_per_pixel)
+        cells = np.floor(self.grid_cells(pts)).astype(int)
+        inside = (cells >= 0).all(axis=1) & (cells[:, 0] < cs.shape[1]) & (cells[:, 1] < cs.shape[0])
+        bad = ~inside | ~cs[np.clip(cells[:, 1], 0, cs.shape[0] - 1), np.clip(cells[:, 0], 0, cs.shape[1] - 1)]
+        if not bad.any():
+            return pts
+        dist, (rows, cols) = ndimage.distance_transform_edt(~cs, return_indices=True)
+        c = np.clip(cells[bad], 0, np.array(cs.shape[::-1]) - 1)
+        if (dist[c[:, 1], c[:, 0]] * self.meters_per_pixel > max_m).any():
+            raise FpreproError(f"{self.plan.name}: a route point lies more than {max_m:g} m from where the robot fits "
+                               "in the as-built world; lower the as-built error or move the point")
+        near = np.stack([cols[c[:, 1], c[:, 0]], rows[c[:, 1], c[:, 0]]], axis=1) + 0.5
+        pts[bad] = self.frame.to_floorplan_px(near * self.meters_per_pixel)
+        return pts
+
+    def in_drawing(self, grid_mask: np.ndarray) -> np.ndarray:
+        """A world-grid mask sampled at the drawing's pixel centres (drawing-shaped; outside: False)."""
+        h, w = self.plan.shape
+        rows, cols = np.mgrid[0:h, 0:w]
+        at = np.floor(self.grid_cells(np.stack([cols + 0.5, rows + 0.5], axis=-1))).astype(int)
+        ok = (at[..., 0] >= 0) & (at[..., 0] < grid_mask.shape[1]) & (at[..., 1] >= 0) & (at[..., 1] < grid_mask.shape[0])
+        out = np.zeros((h, w), bool)
+        out[ok] = grid_mask[at[..., 1][ok], at[..., 0][ok]]
+        return out
 
     def close(self) -> None:
         for caster in self.casters.values():
@@ -376,21 +473,23 @@ def _wall_visual(client: BulletClient, free: np.ndarray, s: float, wall_height: 
 
 def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec | None = None,
                 wall_height: float = 2.6, ceiling: bool = True, robot_radius: float = 0.2,
-                pieces: list[ClutterPiece] | None = None) -> World:
-    """The pybullet world of ``plan`` at true scale ``meters_per_pixel`` with seeded clutter.
+                pieces: list[ClutterPiece] | None = None, asbuilt: AsBuiltSpec = EXACT) -> World:
+    """The pybullet world of ``plan``'s as-built building (``asbuilt``, :func:`as_built_free`; default the
+    exact extrusion) at true scale ``meters_per_pixel`` with seeded clutter (placed in the building).
 
     ``pieces`` overrides the seeded placement (for tests: a known table, a known shelf).
     """
     s = check_scale(meters_per_pixel)
     if wall_height <= 0:
         raise FpreproError(f"wall height must be positive, got {wall_height}")
+    free, frame = as_built_free(plan.free, s, asbuilt)
     if pieces is None:
-        pieces = place_clutter(plan.free, s, robot_radius, clutter) if clutter is not None else []
+        pieces = place_clutter(free, s, robot_radius, clutter) if clutter is not None else []
     client = new_client()
-    verts, tris = wall_mesh(pixels_to_meters(wall_segments(plan.free).reshape(-1, 2), s).reshape(-1, 4),
+    verts, tris = wall_mesh(pixels_to_meters(wall_segments(free).reshape(-1, 2), s).reshape(-1, 4),
                             wall_height)
-    walls = concave_mesh_body(client, verts, tris, _wall_visual(client, plan.free, s, wall_height))
-    w, h = plan.shape[1] * s, plan.shape[0] * s
+    walls = concave_mesh_body(client, verts, tris, _wall_visual(client, free, s, wall_height))
+    w, h = free.shape[1] * s, free.shape[0] * s
     slabs = [((-1, -1, -FLOOR_THICKNESS), (w + 1, h + 1, 0))]
     if ceiling:
         slabs.append(((-1, -1, wall_height), (w + 1, h + 1, wall_height + FLOOR_THICKNESS)))
@@ -401,7 +500,7 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
               for p in pieces]
     mesh = merged_mesh((verts, tris), box_mesh(np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes])))
     return World(client, plan, s, float(wall_height), list(pieces), walls, bodies, floor, ceil, int(tris.size // 3),
-                 mesh)
+                 mesh, free=free, frame=frame, asbuilt=asbuilt)
 
 
 def top_view(world: World, pixels: int = 512) -> np.ndarray:
