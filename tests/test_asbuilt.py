@@ -143,3 +143,23 @@ def test_catalogue_refuses_a_bad_as_built_error(tmp_path):
     env = load_environment()
     assert all(not sc.asbuilt.exact for sc in env.scenes.values())
     assert env.scene("hm3d_1").asbuilt.seed == env.scene("hm3d_1").clutter.seed
+
+
+def test_furniture_is_carried_into_the_building_with_its_room():
+    """The as-built world's furniture is the drawing's (the exact world's), each piece moved by the affine
+    map and the local wall shift, its size kept; none inside a wall."""
+    env = load_environment()
+    sc = env.scene("hm3d_5")
+    plan, s = floorplan_for(sc), sc.true_meters_per_pixel
+    spec = AsBuiltSpec(0.05, 0.06, 3.0, seed=2)
+    exact = place_clutter(plan.free, s, env.robot.radius, sc.clutter)
+    with build_world(plan, s, sc.clutter, robot_radius=env.robot.radius, asbuilt=spec) as world:
+        carried = world.clutter
+        assert len(carried) >= 0.7 * len(exact) and len(exact) >= 5
+        by_kind = {(p.kind, round(p.x1 - p.x0, 9), round(p.y1 - p.y0, 9), p.height): p for p in exact}
+        for q in carried:
+            p = by_kind[(q.kind, round(q.x1 - q.x0, 9), round(q.y1 - q.y0, 9), q.height)]   # same piece, same size
+            want = world.frame.to_world_m(np.array(p.centre) / s)
+            assert np.hypot(*(np.array(q.centre) - want)) < 4 * spec.wall_shift_m      # moved with the building
+            rows, cols = slice(int(q.y0 / s), int(np.ceil(q.y1 / s))), slice(int(q.x0 / s), int(np.ceil(q.x1 / s)))
+            assert world.free[rows, cols].all()                                         # in the building, not a wall

@@ -13,7 +13,10 @@ Experiments (:func:`make_tasks`):
 - ``scale`` -- beyond the paper: AMCL handed ``s x`` the true scale, ``s`` in :data:`SCALES_GIVEN`,
   beside ours (never told ``s``: one flat line);
 - ``kidnap`` -- beyond the paper: the route with the robot teleported at :data:`KIDNAP_AT_S`; frames
-  until each method's error stays below 0.5 m.
+  until each method's error stays below 0.5 m;
+- ``discrepancy`` -- beyond the paper: localization and navigation against clutter density and the
+  as-built error of the building against its drawing (:mod:`fprepro.eval.discrepancy`; a task's
+  ``discrepancy`` is its world's design point).
 
 Seeds: the episodes of seed index ``i`` use ``numpy.random.SeedSequence(root).spawn(n)[i]``
 (:func:`episode_seeds`), serial and distributed alike.  On Dask (:func:`run_dask`) each task runs
@@ -33,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.eval import discrepancy
 from fprepro.eval.localization import PROFILE_FRAMES, TABLE2_ROWS, SceneSetup, run_method, scene_route
 from fprepro.eval.navigation import PROFILE_SCENES, TABLE3_ROWS, RouteResult, run_episodes, scene_routes
 from fprepro.eval.recording import record_route
@@ -54,7 +58,8 @@ KIDNAP_METHODS = {"ours": ("ours", AmclConfig()), "AMCL nav2 defaults": ("amcl",
 FRAME_S = 0.1                                              # the LiDAR's 10 Hz
 COLUMNS = ("experiment", "profile", "scene", "row", "seed_index", "seed", "param", "route", "frames", "route_m",
            "ate_m", "rpe_m", "final_error_m", "scale_estimate", "scale_true", "scale_rel_std", "kidnap_frame",
-           "recovered_after_frames", "success", "path_m", "shortest_m", "spl", "time_s")
+           "recovered_after_frames", "success", "path_m", "shortest_m", "spl", "time_s",
+           "clutter", "aspect_error", "wall_shift_m")             # the last three: the discrepancy sweep's world
 INT_COLUMNS = {"seed_index", "seed", "route", "frames", "kidnap_frame", "recovered_after_frames"}
 TEXT_COLUMNS = {"experiment", "profile", "scene", "row"}
 
@@ -70,10 +75,19 @@ class EpisodeTask:
     seed_index: int
     seed: int
     param: float | None = None      # scale experiment: the s handed to AMCL
+    discrepancy: tuple[float, float, float] | None = None   # (clutter density, aspect error, wall shift m)
 
     def label(self) -> str:
         extra = "" if self.param is None else f" s={self.param:g}"
+        if self.discrepancy is not None:
+            extra += " clutter={:g} aspect={:g} walls={:g}m".format(*self.discrepancy)
         return f"{self.experiment} {self.scene} {self.row}{extra} seed {self.seed_index}"
+
+    @property
+    def navigation(self) -> bool:
+        """A closed-loop navigation episode (else a replay of a recording)."""
+        return self.experiment == "table3" or (self.experiment == "discrepancy" and
+                                               discrepancy.is_navigation_row(self.row))
 
 
 def episode_seeds(n: int, root: int = 0) -> list[int]:
@@ -90,6 +104,8 @@ def experiment_scenes(experiment: str, profile: str, env: Environment, scenes=No
         return tuple(env.evaluation_scenes) + tuple(env.standin_scenes)
     if experiment == "table3":
         return PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
+    if experiment == "discrepancy":
+        return discrepancy.PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
     return tuple(env.evaluation_scenes)
 
 
@@ -104,15 +120,18 @@ def make_tasks(experiment: str, profile: str = "quick", seeds: int = 1, root: in
     env = env or load_environment()
     table_rows = {"table2": [(r[0], None) for r in TABLE2_ROWS], "table3": [(r[0], None) for r in TABLE3_ROWS],
             "scale": [("ours", None)] + [("AMCL", s) for s in SCALES_GIVEN],
-            "kidnap": [(label, None) for label in KIDNAP_METHODS]}[experiment]
+            "kidnap": [(label, None) for label in KIDNAP_METHODS],
+            "discrepancy": [(r[0], None) for r in discrepancy.LOCALIZATION_ROWS + discrepancy.NAVIGATION_ROWS]}[experiment]
     if rows is not None:
         unknown = set(rows) - {r for r, _ in table_rows}
         if unknown:
             raise FpreproError(f"no row {sorted(unknown)} in {experiment}; its rows: {[r for r, _ in table_rows]}")
         table_rows = [(r, p) for r, p in table_rows if r in rows]
-    return [EpisodeTask(experiment, profile, sc, row, i, seed, param)
+    points = discrepancy.design_points(profile) if experiment == "discrepancy" else [None]
+    return [EpisodeTask(experiment, profile, sc, row, i, seed, param, point)
             for i, seed in enumerate(episode_seeds(seeds, root))
-            for sc in experiment_scenes(experiment, profile, env, scenes) for row, param in table_rows]
+            for sc in experiment_scenes(experiment, profile, env, scenes) for point in points
+            for row, param in table_rows]
 
 
 # ------------------------------------------------------------------------------------------ running
@@ -166,12 +185,14 @@ class SetupCache:
             self.prepared[source] = self._on_disk("prepared", key, build)
         return self.prepared[source]
 
-    def setup(self, scene: str, profile: str, seed: int, kidnap_at_s: float | None = None) -> SceneSetup:
+    def setup(self, scene: str, profile: str, seed: int, kidnap_at_s: float | None = None,
+              point: tuple | None = None) -> SceneSetup:
         """A scene's recording, prepared floorplan and ours' per-frame fits (computed with the set-up; on
-        disk like the prepared floorplan)."""
-        key = (scene, profile, seed, kidnap_at_s)
+        disk like the prepared floorplan); ``point``: the world of a discrepancy-sweep design point."""
+        key = (scene, profile, seed, kidnap_at_s, point)
         if key not in self.setups:
-            spec = scene_route(scene, profile, seed, self.env, kidnap_at_s=kidnap_at_s)
+            env = self.env if point is None else discrepancy.scene_env(self.env, scene, point, seed)
+            spec = scene_route(scene, profile, seed, env, kidnap_at_s=kidnap_at_s)
             prepared = self.prepared_floorplan(spec.source)
             setup = SceneSetup(record_route(spec, self.env), prepared.plan, prepared)
             fits = {"kind": "fits-v1", "recording": setup.rec.key, "plan": _plan_digest(prepared.plan)}
@@ -208,6 +229,9 @@ def _localization_row(task: EpisodeTask, cache: SetupCache) -> dict:
         ep = run_method(setup, method, s, cache.encoder, task.seed, variant=variant or "kit")
     elif task.experiment == "scale":
         ep = run_method(setup, _replay_method(task), task.param, cache.encoder, task.seed)
+    elif task.experiment == "discrepancy":
+        _, method, s, variant = discrepancy.localization_row(task.row)
+        ep = run_method(setup, method, s, cache.encoder, task.seed, variant=variant or "kit")
     else:
         method, amcl = KIDNAP_METHODS[task.row]
         ep = run_method(setup, method, 1.0, cache.encoder, task.seed, amcl=amcl)
@@ -218,14 +242,18 @@ def run_task(task: EpisodeTask, cache: SetupCache | None = None) -> tuple[list[d
     """One episode: its tidy rows (see :data:`COLUMNS`) and, for navigation, the routes' results."""
     cache = cache or SetupCache()
     base = {"experiment": task.experiment, "profile": task.profile, "scene": task.scene, "row": task.row,
-            "seed_index": task.seed_index, "seed": task.seed, "param": task.param}
-    if task.experiment != "table3":
+            "seed_index": task.seed_index, "seed": task.seed, "param": task.param,
+            **dict(zip(("clutter", "aspect_error", "wall_shift_m"), task.discrepancy or ()))}
+    if not task.navigation:
         return [_tidy({**base, **_localization_row(task, cache)})], None
     _, method, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
     prepared = cache.prepared_floorplan(cache.env.scene(task.scene).source) if pose == "estimated" else None
-    results = run_episodes(task.scene, method, scene_routes(task.scene, task.profile, cache.env), task.seed,
-                           cache.env, pose=pose, interpreter=cache.interpreter, encoder=cache.encoder_override,
-                           prepared=prepared)
+    env, routes = cache.env, scene_routes(task.scene, task.profile, cache.env)
+    if task.discrepancy is not None:
+        env = discrepancy.scene_env(cache.env, task.scene, task.discrepancy, task.seed)
+        routes = routes[:discrepancy.PROFILE_NAV_ROUTES[task.profile]]
+    results = run_episodes(task.scene, method, routes, task.seed, env, pose=pose, interpreter=cache.interpreter,
+                           encoder=cache.encoder_override, prepared=prepared)
     return [_tidy({**base, "route": i, **r.summary()}) for i, r in enumerate(results)], results
 
 
@@ -250,7 +278,7 @@ def run_serial(tasks: list[EpisodeTask], progress=None, cache: SetupCache | None
 
 
 def _done_line(task: EpisodeTask, rows: list[dict]) -> str:
-    if task.experiment == "table3":
+    if task.navigation:
         m = _nav_metrics(rows)
         return f"{task.label()}: SR {m['sr']:.2f} SPL {m['spl']:.2f} SPL_first {m['spl_first']:.2f}"
     return f"{task.label()}: ATE {rows[0]['ate_m']:.3f} m, RPE {rows[0]['rpe_m']:.4f} m ({rows[0]['frames']} frames)"
@@ -287,7 +315,7 @@ SETUP_SECONDS_PER_FRAME = 0.025
 
 def expected_seconds(task: EpisodeTask, env: Environment) -> float:
     """A rough a-priori cost of ``task`` (see above), to run the longest tasks first."""
-    if task.experiment == "table3":
+    if task.navigation:
         _, _, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
         metres = sum(float(np.hypot(g[0] - s[0], g[1] - s[1])) * env.scene(task.scene).true_meters_per_pixel
                      for s, g in scene_routes(task.scene, task.profile, env))
@@ -301,6 +329,8 @@ def _replay_method(task: EpisodeTask) -> str:
         return "ours" if task.row == "ours" else "amcl"
     if task.experiment == "kidnap":
         return KIDNAP_METHODS[task.row][0]
+    if task.experiment == "discrepancy":
+        return discrepancy.localization_row(task.row)[1]
     return next(r[1] for r in TABLE2_ROWS if r[0] == task.row)
 
 
@@ -314,16 +344,16 @@ def longest_first(tasks: list[EpisodeTask], env: Environment) -> list[int]:
     wait for it; ties keep the tasks' order."""
     waiting: dict = {}
     for t in tasks:
-        if t.experiment != "table3":
+        if not t.navigation:
             waiting[_setup_key(t)] = waiting.get(_setup_key(t), 0.0) + expected_seconds(t, env)
     def cost(t):
         own = expected_seconds(t, env)
-        return own if t.experiment == "table3" else own + setup_seconds(_setup_key(t)) + waiting[_setup_key(t)]
+        return own if t.navigation else own + setup_seconds(_setup_key(t)) + waiting[_setup_key(t)]
     return sorted(range(len(tasks)), key=lambda i: -cost(tasks[i]))
 
 
 def _setup_key(task: EpisodeTask) -> tuple:
-    return task.scene, task.profile, task.seed, KIDNAP_AT_S if task.experiment == "kidnap" else None
+    return task.scene, task.profile, task.seed, KIDNAP_AT_S if task.experiment == "kidnap" else None, task.discrepancy
 
 
 def _worker_prepared(source: str) -> PreparedFloorplan:
@@ -397,10 +427,10 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
     order = longest_first(tasks, env)
     rank = {i: len(order) - r for r, i in enumerate(order)}          # higher runs first
     with dask_client(scheduler, workers) as client:
-        keys = list(dict.fromkeys(_setup_key(tasks[i]) for i in order if tasks[i].experiment != "table3"))
+        keys = list(dict.fromkeys(_setup_key(tasks[i]) for i in order if not tasks[i].navigation))
         top = {}
         for i in order:
-            if tasks[i].experiment != "table3":
+            if not tasks[i].navigation:
                 top.setdefault(_setup_key(tasks[i]), rank[i])
         sources = {}
         for key in keys:
@@ -581,7 +611,7 @@ def table_from_rows(experiment: str, rows: list[dict]) -> dict:
     if not rows:
         raise FpreproError(f"no episodes of experiment {experiment}")
     return {"table2": table2_from_rows, "table3": table3_from_rows, "scale": scale_from_rows,
-            "kidnap": kidnap_from_rows}[experiment](rows)
+            "kidnap": kidnap_from_rows, "discrepancy": discrepancy.discrepancy_from_rows}[experiment](rows)
 
 
 def result_paths(experiment: str, profile: str, seeds: int, root: int = 0, tag: str = "") -> tuple[Path, Path]:
@@ -655,9 +685,10 @@ def table3(profile: str = "quick", seeds: int = 1, progress=print, episodes: dic
 
 
 def write_figure(experiment: str, table: dict) -> Path | None:
-    """The figure of a beyond-the-paper sweep (``scale``, ``kidnap``) under ``results/figures/``."""
+    """The figure of a beyond-the-paper sweep (``scale``, ``kidnap``, ``discrepancy``) under ``results/figures/``."""
     from fprepro.eval import figures   # matplotlib: only when a figure is drawn
-    draw = {"scale": figures.draw_scale_sweep, "kidnap": figures.draw_kidnap_recovery}.get(experiment)
+    draw = {"scale": figures.draw_scale_sweep, "kidnap": figures.draw_kidnap_recovery,
+            "discrepancy": discrepancy.draw_discrepancy}.get(experiment)
     if draw is None:
         return None
     path = results_dir("figures") / f"sweep_{experiment}_{table['profile']}.png"

@@ -24,7 +24,8 @@ that only the simulator and the evaluator know (``shared/DESIGN.md``):
   floor and ceiling slabs, every clutter box as 12 triangles) as one triangle
   mesh in metres, built once; the ray engine (:mod:`fprepro.sim.lidar`) casts
   against it.
-- **Clutter** the floorplan does not show (the discrepancy the paper is about):
+- **Clutter** the floorplan does not show (the discrepancy the paper is about; placed in the drawing, then
+  carried into an as-built building by :func:`carry_clutter`):
   seeded axis-aligned boxes of furniture kinds from ``environment/scenes.toml``,
   low ones (tables, beds, sofas; 0.4--0.9 m) that the LiDAR sees over and tall
   ones (shelves, wardrobes; 1.6--2.0 m) that hide the walls behind them.  A piece
@@ -36,7 +37,7 @@ Each world owns its ``BulletClient``; there is no global pybullet connection.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pybullet as pb
@@ -309,6 +310,28 @@ class _Placer:
         return pieces
 
 
+def carry_clutter(pieces: list[ClutterPiece], free: np.ndarray, frame: FloorplanToWorld, spec: AsBuiltSpec,
+                  robot_radius: float, clutter: ClutterSpec) -> list[ClutterPiece]:
+    """The drawing's furniture carried into its as-built building: each piece's centre through the affine
+    map and the local wall shift (:func:`wall_displacement`), its size kept, so a piece against a wall stays
+    against it and the furniture is the same across as-built errors; a piece that no longer fits (in a
+    shifted wall, or closing a passage) is left out.  ``free``: the building on the world grid."""
+    if not pieces:
+        return []
+    s = frame.mean_scale
+    at = frame.to_world_m(np.array([p.centre for p in pieces]) / s)
+    cell = np.clip(np.floor(at / s).astype(int), 0, np.array(free.shape[::-1]) - 1)
+    at = at + wall_displacement(free.shape, s, spec)[:, cell[:, 1], cell[:, 0]].T
+    placer = _Placer(free, s, robot_radius / s, clutter, np.random.default_rng(0))
+    out = []
+    for p, (x, y) in zip(pieces, at):
+        hx, hy = (p.x1 - p.x0) / 2, (p.y1 - p.y0) / 2
+        q = replace(p, x0=float(x - hx), y0=float(y - hy), x1=float(x + hx), y1=float(y + hy))
+        if placer.try_place(q):
+            out.append(q)
+    return out
+
+
 def place_clutter(free: np.ndarray, meters_per_pixel: float, robot_radius: float,
                   spec: ClutterSpec) -> list[ClutterPiece]:
     """Seeded clutter for a floorplan at its true scale; every room stays reachable."""
@@ -483,8 +506,10 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
     if wall_height <= 0:
         raise FpreproError(f"wall height must be positive, got {wall_height}")
     free, frame = as_built_free(plan.free, s, asbuilt)
-    if pieces is None:
-        pieces = place_clutter(free, s, robot_radius, clutter) if clutter is not None else []
+    if pieces is None and clutter is not None:      # placed in the drawing at the mean scale, carried into the building
+        pieces = carry_clutter(place_clutter(plan.free, s, robot_radius, clutter), free, frame, asbuilt, robot_radius,
+                               clutter) if not asbuilt.exact else place_clutter(plan.free, s, robot_radius, clutter)
+    pieces = [] if pieces is None else pieces
     client = new_client()
     verts, tris = wall_mesh(pixels_to_meters(wall_segments(free).reshape(-1, 2), s).reshape(-1, 4),
                             wall_height)

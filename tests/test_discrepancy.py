@@ -1,0 +1,92 @@
+"""The floorplan-discrepancy sweep (fprepro.eval.discrepancy, beyond the paper): its tasks, its table and
+its answers, from hand-made tidy rows with known values; and one real localization episode of it."""
+import numpy as np
+import pytest
+
+from fprepro.errors import FpreproError
+from fprepro.eval import discrepancy as dq
+from fprepro.eval import sweep
+from fprepro.eval.navigation import TABLE3_ROWS
+
+
+def test_design_is_a_cross_through_the_exact_empty_world():
+    full, quick = dq.design_points("full"), dq.design_points("quick")
+    assert len(full) == len(dq.CLUTTER_DENSITIES) + len(dq.ASBUILT_LEVELS) - 1 == len(set(full))
+    assert (0.0, 0.0, 0.0) in full and all(c == 0.0 or (a, w) == (0.0, 0.0) for c, a, w in full)
+    assert {a for _, a, _ in full} == {0.0, 0.02, 0.05, 0.10}
+    assert len(quick) == 3 and {c for c, _, _ in quick} == {0.0, 0.10} and {a for _, a, _ in quick} == {0.0, 0.10}
+
+
+def test_tasks_cover_every_row_world_and_seed():
+    tasks = sweep.make_tasks("discrepancy", "full", seeds=3)
+    env = sweep.load_environment()
+    rows = [r[0] for r in dq.LOCALIZATION_ROWS + dq.NAVIGATION_ROWS]
+    assert len(tasks) == 3 * len(env.evaluation_scenes) * len(dq.design_points("full")) * len(rows)
+    assert len({t.label() for t in tasks}) == len(tasks)
+    assert [r for r in dq.NAVIGATION_ROWS] == [r for r in TABLE3_ROWS if r[2] == "truth"]
+    assert {t.row for t in tasks if t.navigation} == {r[0] for r in dq.NAVIGATION_ROWS}
+    assert "AMCL (s=1.0)" in rows and "Ours (paper's filter)" in rows and "Li et al. (s=1.0)" in rows
+    quick = sweep.make_tasks("discrepancy", "quick")
+    assert {t.scene for t in quick} == {"hm3d_1"} and {t.seed_index for t in quick} == {0}
+    assert len(quick) == 3 * len(rows)
+    with pytest.raises(FpreproError, match="no localization row"):
+        dq.localization_row("SLAM")
+
+
+def test_scene_env_changes_only_that_scenes_world():
+    env = sweep.load_environment()
+    e = dq.scene_env(env, "hm3d_1", (0.1, 0.05, 0.06), seed=42)
+    sc, old = e.scene("hm3d_1"), env.scene("hm3d_1")
+    assert (sc.clutter.density, sc.clutter.seed) == (0.1, 42)
+    assert (sc.asbuilt.aspect_error, sc.asbuilt.wall_shift_m, sc.asbuilt.seed) == (0.05, 0.06, 42)
+    assert sc.source == old.source and sc.route == old.route and e.scene("hm3d_5") == env.scene("hm3d_5")
+
+
+def _row(row, clutter, aspect, seed_index, **kw):
+    return sweep._tidy({"experiment": "discrepancy", "profile": "full", "scene": kw.pop("scene", "hm3d_1"),
+                        "row": row, "seed_index": seed_index, "seed": seed_index, "clutter": clutter,
+                        "aspect_error": aspect, "wall_shift_m": aspect, **kw})
+
+
+def test_table_and_answers_from_known_rows():
+    amcl, ours = "AMCL (s=1.0)", "Ours (kit: outlier floor + sensor resetting)"
+    rows = []
+    for i in range(2):
+        for c, a, ate_amcl, ate_ours in ((0.0, 0.0, 0.1, 0.2), (0.1, 0.0, 0.8 + i, 0.3),
+                                         (0.0, 0.05, 0.2, 0.3), (0.0, 0.10, 0.3, 2.0)):
+            rows += [_row(amcl, c, a, i, ate_m=ate_amcl), _row(ours, c, a, i, ate_m=ate_ours)]
+        for c, a, ok in ((0.0, 0.0, (True, True)), (0.1, 0.0, (True, False)), (0.0, 0.05, (True, True)),
+                         (0.0, 0.10, (False, False))):
+            rows += [_row("SLAM", c, a, i, route=k, success=s, spl=0.8 * s) for k, s in enumerate(ok)]
+    t = dq.discrepancy_from_rows(rows)
+    cl = {p["value"]: p for p in t["localization"][amcl]["clutter"]}
+    assert cl[0.1]["ate_m"] == pytest.approx(1.3) and cl[0.1]["ate_std"] == pytest.approx(0.5)
+    assert [p["value"] for p in t["localization"][ours]["asbuilt"]] == [0.0, 0.05, 0.10]
+    slam = {p["value"]: p for p in t["navigation"]["SLAM"]["clutter"]}
+    assert slam[0.1]["sr"] == 0.5 and slam[0.1]["spl"] == pytest.approx(0.4) and slam[0.0]["sr_std"] == 0
+    stop = dq.stops_working(t)
+    assert stop[amcl] == {"clutter": 0.1, "asbuilt": None} and stop[ours] == {"clutter": None, "asbuilt": 0.1}
+    assert stop["SLAM"] == {"clutter": None, "asbuilt": 0.1}
+    best = dq.best_localization_row(t)
+    assert best["asbuilt"][0.05][0] == amcl and best["clutter"][0.1][0] == ours
+    tol = dq.similarity_tolerance(t, ours)
+    assert tol["tolerated"] == 0.05 and tol["ate_exact_m"] == pytest.approx(0.2)
+    text = "\n".join(dq.findings(t))
+    assert "stops at aspect error 10 %" in text and "tolerates 5 % aspect-ratio error" in text
+    assert "AMCL at the true (mean) scale is the best localization row at clutter 0, aspect error 0 %" in text
+
+
+def test_a_real_discrepancy_episode_runs_in_its_as_built_world():
+    """One localization replay on a stretched, cluttered-free world: its tidy row names the world, and the
+    recording's truth carries the world's aspect-ratio error."""
+    cache = sweep.SetupCache()
+    seed = sweep.episode_seeds(1)[0]                        # the quick sweep's: its recording is in the cache
+    task = sweep.EpisodeTask("discrepancy", "quick", "hm3d_1", "AMCL (s=1.0)", 0, seed, None, (0.0, 0.10, 0.10))
+    rows, payload = sweep.run_task(task, cache)
+    assert payload is None and len(rows) == 1
+    r = rows[0]
+    assert (r["clutter"], r["aspect_error"], r["wall_shift_m"]) == (0.0, 0.10, 0.10)
+    assert np.isfinite(r["ate_m"]) and r["frames"] > 100
+    setup = cache.setup(*sweep._setup_key(task))
+    assert setup.rec.truth.frame.aspect_error == pytest.approx(0.10)
+    assert setup.rec.truth.meters_per_pixel == pytest.approx(setup.rec.truth.frame.mean_scale)
