@@ -163,3 +163,15 @@ def test_furniture_is_carried_into_the_building_with_its_room():
             assert np.hypot(*(np.array(q.centre) - want)) < 4 * spec.wall_shift_m      # moved with the building
             rows, cols = slice(int(q.y0 / s), int(np.ceil(q.y1 / s))), slice(int(q.x0 / s), int(np.ceil(q.x1 / s)))
             assert world.free[rows, cols].all()                                         # in the building, not a wall
+
+
+def test_the_driver_moves_a_blocked_start_or_goal_to_the_nearest_free_cell():
+    from fprepro.sim.driver import route
+    free = np.ones((H_PX, W_PX), bool)
+    free[:, 140:160] = False                                   # a 0.4 m wall across the room ...
+    free[90:130, 140:160] = True                               # ... with a 0.8 m door
+    with build_world(Floorplan(free, "door"), S, pieces=[]) as world:
+        path = route(world, (1.0, 1.0), (2.9, 1.0), 0.2)        # the goal inside the wall, 0.1 m from its face
+        assert 2.5 < path[-1][0] < 2.62 and path[-1][1] == pytest.approx(1.0, abs=0.05)
+        with pytest.raises(FpreproError, match="no collision-free route"):
+            route(world, (1.0, 0.5), (3.0, 0.5), 0.2, snap_m=0.05)   # 0.2 m inside the wall: too far to snap

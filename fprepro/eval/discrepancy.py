@@ -33,7 +33,7 @@ ASBUILT_LEVELS = ((0.0, 0.0), (0.02, 0.03), (0.05, 0.06), (0.10, 0.10))   # (asp
 QUICK_CLUTTER = (0.0, 0.10)
 QUICK_ASBUILT = ((0.0, 0.0), (0.10, 0.10))
 PROFILE_SCENES = {"quick": ("hm3d_1",), "full": None}          # None: every evaluation scene
-PROFILE_NAV_ROUTES = {"quick": 1, "full": 4}                   # routes per navigation episode (chained)
+PROFILE_NAV_ROUTES = {"quick": 1, "full": 2}                   # routes per navigation episode (chained)
 # (row, method, scale handed over, ours' filter variant): Table II's names
 LOCALIZATION_ROWS = tuple((r[0], r[1], r[2], r[3]) for r in TABLE2_ROWS if r[0] in
                           ("AMCL (s=1.0)", "Ours (paper's filter)", "Ours (kit: outlier floor + sensor resetting)")) \

@@ -24,14 +24,16 @@ from fprepro.sim.world import World
 
 
 def route(world: World, start_m: tuple[float, float], goal_m: tuple[float, float], radius: float,
-          spacing: float = 0.25) -> np.ndarray:
-    """Waypoints ``(n, 2)`` in world metres from start to goal, about ``spacing`` apart."""
+          spacing: float = 0.25, snap_m: float = 0.5) -> np.ndarray:
+    """Waypoints ``(n, 2)`` in world metres from start to goal, about ``spacing`` apart.  A start or goal
+    where the robot does not fit (an as-built wall or furniture where the drawing shows free floor) moves to
+    the nearest cell where it does, within ``snap_m``."""
     s = world.meters_per_pixel
     free = world.free_with_clutter()
     d = clearance(free) * s
     ok = d > radius
     cost = np.where(ok, 1.0 + 1.0 / np.maximum(d - radius, 0.05), np.inf)
-    (sc, sr), (gc, gr) = np.floor(meters_to_pixels(np.array([start_m, goal_m]), s)).astype(int)
+    (sc, sr), (gc, gr) = _snapped(np.floor(meters_to_pixels(np.array([start_m, goal_m]), s)).astype(int), ok, snap_m / s)
     labels = ndimage.label(ok)[0]
     if not (ok[sr, sc] and ok[gr, gc]) or labels[sr, sc] != labels[gr, gc]:
         raise FpreproError("no collision-free route between the two points for this robot")
@@ -41,6 +43,18 @@ def route(world: World, start_m: tuple[float, float], goal_m: tuple[float, float
     seg = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
     keep = np.searchsorted(seg, np.arange(0.0, seg[-1], spacing))
     return np.vstack([xy[keep], xy[-1:]])
+
+
+def _snapped(cells: np.ndarray, ok: np.ndarray, max_cells: float) -> np.ndarray:
+    """Grid cells ``(n, 2)`` (column, row) outside ``ok`` moved to the nearest ``ok`` cell within ``max_cells``."""
+    cells = np.clip(cells, 0, np.array(ok.shape[::-1]) - 1)
+    bad = ~ok[cells[:, 1], cells[:, 0]]
+    if bad.any():
+        dist, (rows, cols) = ndimage.distance_transform_edt(~ok, return_indices=True)
+        c = cells[bad]
+        near = dist[c[:, 1], c[:, 0]] <= max_cells
+        cells[np.flatnonzero(bad)[near]] = np.stack([cols[c[near, 1], c[near, 0]], rows[c[near, 1], c[near, 0]]], 1)
+    return cells
 
 
 def _steer(pose: Pose2D, target: np.ndarray, v_max: float, omega_max: float) -> tuple[float, float]:

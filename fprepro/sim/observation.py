@@ -19,7 +19,11 @@ class GroundTruth:
     pose: Pose2D
     meters_per_pixel: float
     plan_name: str
-    frame: FloorplanToWorld
+    frame: FloorplanToWorld | None = None     # None: the exact extrusion at meters_per_pixel
+
+    def __post_init__(self):
+        if self.frame is None:
+            object.__setattr__(self, "frame", FloorplanToWorld(self.meters_per_pixel, self.meters_per_pixel))
 
     @property
     def pose_px(self) -> Pose2D:
