@@ -203,6 +203,9 @@ COLUMNS = (("plan", "name"), ("kind", "kind"), ("m/px", "meters_per_pixel"), ("F
            ("SPL est.", "spl_estimated"), ("goals", "goals"), ("s", "seconds"))
 
 
+FORMATS = {"meters_per_pixel": ".4f", "scale_error_pct": "+.2f", "seconds": ".0f"}
+
+
 def row_cells(row: dict) -> list[str]:
     """One plan's row of the gallery table as strings, in :data:`COLUMNS` order."""
     out = []
@@ -212,7 +215,7 @@ def row_cells(row: dict) -> list[str]:
             out.append(f"{row[f'ftg_{k}_raw']}→{row[f'ftg_{k}_clean']}")
         else:
             v = row.get(key)
-            out.append("—" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v)))
+            out.append("—" if v is None else (format(v, FORMATS.get(key, ".3f")) if isinstance(v, float) else str(v)))
     return out
 
 
