@@ -81,6 +81,8 @@ class PerceptionSpec:
     boundary_min_height: float = 0.15
     boundary_max_height: float = 2.20
     slice_max_elevation_deg: float = 1.5
+    boundary_estimator: str = "far-median"    # the outer boundary per angle: the kit's, or "max" (the paper's)
+    boundary_far_window: float = 0.12          # m: the far cluster of the kit's estimator (perception.boundary)
 
 
 @dataclass(frozen=True)

@@ -105,9 +105,36 @@ def test_scale_estimator_is_robust_to_a_fifth_of_wrong_fits():
         est.update([hyp(Pose2D(0, 0, 0), s, iou=rng.uniform(0.5, 1.0))])
     assert est.count == 300
     assert est.value == pytest.approx(PPM, rel=0.02)
-    assert 0 < est.relative_std < 0.01
+    # one fit per update: the window's 200 fits span 10 blocks of 20 updates, so n_eff = 10
+    assert 0.03 / np.sqrt(200) < est.relative_std < 2 * 0.03 / np.sqrt(10)
     est.update([hyp(Pose2D(0, 0, 0), -1.0)])                # invalid scales are skipped
     assert est.count == 300
+
+
+def _place_correlated_run(rng, estimator: ScaleEstimator, places=10, updates=20, fits=5, sd=0.01) -> float:
+    """Fits whose error is half common to a place (``updates`` consecutive updates) and half their own;
+    returns the estimate's relative error."""
+    for _ in range(places):
+        common = sd * rng.normal()
+        for _ in range(updates):
+            estimator.update([hyp(Pose2D(0, 0, 0), PPM * np.exp(common + sd * rng.normal()))
+                              for _ in range(fits)])
+    return estimator.value / PPM - 1
+
+
+def test_scale_uncertainty_covers_errors_common_to_a_place():
+    # error of the median: the places' common errors average over 10 places only, sd ~ 0.01 / sqrt(10);
+    # the independent-fits formula divides the fits' spread by sqrt(200) and is ~3x too small
+    rng = np.random.default_rng(11)
+    covered = {"blocks": 0, "independent": 0}
+    runs = 100
+    for _ in range(runs):
+        for name, block in (("blocks", 20), ("independent", None)):
+            est = ScaleEstimator(window=1000, block_updates=block)
+            err = _place_correlated_run(rng, est)
+            covered[name] += abs(err) <= 2 * est.relative_std
+    assert covered["blocks"] >= 0.9 * runs            # 2 sigma covers ~95 % of a Gaussian error
+    assert covered["independent"] <= 0.6 * runs
 
 
 def test_no_update_without_hypotheses():

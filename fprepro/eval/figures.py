@@ -2,6 +2,11 @@
 
 Evaluator side: every figure here draws the true trajectory beside the estimates, so it lives in ``eval``.
 Trajectories are drawn in floorplan pixels (x = column, y = row), as every method reports them.
+
+The world the robot drove in is the plan *plus furniture*: :func:`furniture_overlay` (and
+:func:`recording_furniture`, :func:`scene_furniture`) give the clutter footprints of a world as an
+:class:`~fprepro.plotting.EvaluatorOverlay` in floorplan pixels, labelled as the evaluator's view, for every
+figure that takes ``overlays`` (here, and the robot-side stages' figures, which never build one).
 """
 from __future__ import annotations
 
@@ -9,11 +14,19 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from fprepro.eval.localization import Episode
-from fprepro.plotting import plan_view
+from fprepro.eval.recording import Recording
+from fprepro.floorplan.sources import open_floorplan
+from fprepro.paths import REPO
+from fprepro.plotting import EvaluatorOverlay, plan_view
+from fprepro.sim.config import ClutterSpec, Environment, load_environment
+from fprepro.sim.world import clutter_mask, place_clutter
+
+FURNITURE_LABEL = "furniture (evaluator's view, not in the floorplan)"
 
 STYLES = {"AMCL (s=1.0)": ("tab:blue", "-"), "AMCL (s=0.5)": ("tab:orange", "-"), "Li et al. (s=0.5)": ("tab:brown", "-"),
           "AMCL (s=2.0)": ("tab:purple", "-"), "Li et al. (s=2.0)": ("tab:pink", "-"),
           "Ours (paper's filter)": ("darkred", "--"), "Ours (kit: outlier floor + sensor resetting)": ("tab:red", "-"),
+          "Ours (kit filter, paper's outer boundary: max per angle)": ("salmon", "-."),
           "AMCL (s=1.0), clutter-free laser [diagnostic]": ("tab:cyan", ":")}
 
 
@@ -31,12 +44,36 @@ def truth_px(ep: Episode) -> np.ndarray:
     return ep.rec.truth.poses_m[:, :2] / ep.rec.truth.meters_per_pixel
 
 
-def draw_trajectories(free: np.ndarray, episodes: dict[str, Episode], title: str = ""):
+def furniture_overlay(free: np.ndarray, meters_per_pixel: float, clutter: ClutterSpec,
+                      robot_radius: float) -> EvaluatorOverlay:
+    """The footprints of the furniture the simulator places in ``free`` at its true scale (the same seeded
+    placement as :func:`fprepro.sim.world.build_world`), as a mask in floorplan pixels."""
+    pieces = place_clutter(free, meters_per_pixel, robot_radius, clutter)
+    return EvaluatorOverlay(clutter_mask(pieces, meters_per_pixel, free.shape), FURNITURE_LABEL)
+
+
+def recording_furniture(rec: Recording, env: Environment | None = None) -> EvaluatorOverlay:
+    """The furniture of the world a recording was driven in."""
+    env = env or load_environment()
+    plan = open_floorplan(rec.spec.source, base=REPO)
+    return furniture_overlay(plan.free, rec.spec.meters_per_pixel, rec.spec.clutter, env.robot.radius)
+
+
+def scene_furniture(scene: str, env: Environment | None = None) -> EvaluatorOverlay:
+    """The furniture of a catalogue scene's world (its declared clutter at its true scale)."""
+    env = env or load_environment()
+    sc = env.scene(scene)
+    plan = open_floorplan(sc.source, base=REPO)
+    return furniture_overlay(plan.free, sc.true_meters_per_pixel, sc.clutter, env.robot.radius)
+
+
+def draw_trajectories(free: np.ndarray, episodes: dict[str, Episode], title: str = "",
+                      overlays: tuple[EvaluatorOverlay, ...] = ()):
     """Fig. 11: every method's trajectory over the plan, the truth in black; circles start, crosses end."""
     first = next(iter(episodes.values()))
     truth = truth_px(first)
     fig, ax = plt.subplots(figsize=(9, 9.5))
-    plan_view(ax, free, truth)
+    plan_view(ax, free, truth, overlays=overlays)
     ax.plot(*truth.T, "k-", lw=2.5, label="ground truth")
     ax.plot(*truth[0], "ko", ms=9)
     ax.plot(*truth[-1], "kX", ms=12)
@@ -51,14 +88,14 @@ def draw_trajectories(free: np.ndarray, episodes: dict[str, Episode], title: str
     return fig
 
 
-def draw_particles(free: np.ndarray, ep: Episode, title: str = ""):
+def draw_particles(free: np.ndarray, ep: Episode, title: str = "", overlays: tuple[EvaluatorOverlay, ...] = ()):
     """The particle cloud (grey), the accepted hypotheses (red) and the truth (green) at ours' snapshots."""
     frames = sorted(ep.snapshots)
     fig, axes = plt.subplots(1, len(frames), figsize=(4.2 * len(frames), 4.4))
     truth = truth_px(ep)
     for ax, f in zip(np.atleast_1d(axes), frames):
         particles, hyps = ep.snapshots[f]
-        plan_view(ax, free, np.vstack([truth[f:f + 1], particles[:, :2]]), margin=30.0)
+        plan_view(ax, free, np.vstack([truth[f:f + 1], particles[:, :2]]), margin=30.0, overlays=overlays)
         ax.plot(*particles[:, :2].T, ".", ms=1.5, color="0.35", alpha=0.5)
         for h in hyps:
             ax.plot(h.pose.x, h.pose.y, "r+", ms=10, mew=2)

@@ -3,9 +3,12 @@
 Methods, all replaying one :class:`~fprepro.eval.recording.Recording`:
 
 - ``ours`` -- :class:`fprepro.localization.localizer.ScalelessLocalizer` on the outer boundaries and the
-  odometry; never told the scale; two filter variants (:data:`OURS_VARIANTS`): the paper's, and the kit's
-  with an outlier floor, gated sensor resetting and a scale gate; retrieval + SIFT run once per frame
-  (:meth:`SceneSetup.hypotheses`) and both variants and every seed replay those fits;
+  odometry; never told the scale; variants (:data:`OURS_VARIANTS`): the paper's filter, and the kit's
+  with an outlier floor, gated sensor resetting and a scale gate, both on the robot's outer boundary (the
+  kit's far-cluster median, :mod:`fprepro.perception.boundary`), and the kit's filter on the paper's
+  outer boundary (the largest distance per angle, recorded beside it from the same LiDAR frames), so
+  Table II shows what the boundary does to ATE and to the scale; retrieval + SIFT run once per frame
+  and boundary (:meth:`SceneSetup.hypotheses`) and every filter variant and seed replays those fits;
 - ``amcl`` -- AMCL as nav2 runs it (:mod:`fprepro.localization.amcl`) on the raw horizontal slice, its map
   the floorplan at a resolution of ``s x`` the true metres per pixel, ``s`` handed to it here (the
   paper's scaled and scaleless perturbations s = 1.0, 0.5, 2.0);
@@ -44,7 +47,18 @@ from fprepro.paths import DATA, REPO, write_table
 from fprepro.sim.config import Environment, load_environment
 from fprepro.stages import PoseHypothesis, SceneEncoder
 
-OURS_VARIANTS = {"paper": LocalizerConfig.paper(), "kit": LocalizerConfig()}   # the filter after SIFT
+
+
+@dataclass(frozen=True)
+class OursVariant:
+    """Ours as Table II runs it: the filter after SIFT, and which recorded outer boundary it localizes on."""
+
+    filter: LocalizerConfig
+    paper_boundary: bool = False       # the paper's largest distance per angle instead of the robot's estimator
+
+
+OURS_VARIANTS = {"paper": OursVariant(LocalizerConfig.paper()), "kit": OursVariant(LocalizerConfig()),
+                 "kit-paper-boundary": OursVariant(LocalizerConfig(), paper_boundary=True)}
 START_STD = (0.10, 0.10, 0.05)        # m, m, rad: the same initial-pose noise for every method
 LI_RADIUS_M = 0.5                     # Li et al.: correction within this distance of an FTG junction (assumption)
 LI_RESET_STD = (0.05, 0.05, 0.02)     # m, m, rad: noise of the handed-over pose (assumption)
@@ -56,6 +70,7 @@ TABLE2_ROWS = (("AMCL (s=1.0)", "amcl", 1.0, None, "AMCL (s=1.0)"), ("AMCL (s=0.
                ("AMCL (s=2.0)", "amcl", 2.0, None, "AMCL (s=2.0)"), ("Li et al. (s=2.0)", "li", 2.0, None, "Li et al. (s=2.0)"),
                ("Ours (paper's filter)", "ours", None, "paper", "Ours"),
                ("Ours (kit: outlier floor + sensor resetting)", "ours", None, "kit", "Ours"),
+               ("Ours (kit filter, paper's outer boundary: max per angle)", "ours", None, "kit-paper-boundary", "Ours"),
                ("AMCL (s=1.0), clutter-free laser [diagnostic]", "amcl-clean", 1.0, None, None))
 # the diagnostic row: AMCL on the floorplan's own virtual scan at the true pose instead of the raw slice
 # (an evaluator-side oracle laser that sees no furniture), to show what the furniture costs AMCL
@@ -125,15 +140,19 @@ class SceneSetup:
     rec: Recording
     plan: Floorplan
     prepared: PreparedFloorplan
-    _hypotheses: list | None = field(default=None, repr=False)
+    _hypotheses: list | None = field(default=None, repr=False)         # on the robot's outer boundary
+    _paper_hypotheses: list | None = field(default=None, repr=False)   # on the paper's (built when first asked)
 
-    def hypotheses(self, encoder: SceneEncoder) -> list[list[PoseHypothesis]]:
-        """III-C.1 + III-C.2 on every recorded outer boundary, computed once (they do not depend on the
-        filter, its seed or its start), so every filter variant and seed replays the same fits."""
-        if self._hypotheses is None:
+    def hypotheses(self, encoder: SceneEncoder, paper_boundary: bool = False) -> list[list[PoseHypothesis]]:
+        """III-C.1 + III-C.2 on every recorded outer boundary (the robot's, or with ``paper_boundary`` the
+        paper's maximum), computed once (they do not depend on the filter, its seed or its start), so every
+        filter variant and seed replays the same fits."""
+        name = "_paper_hypotheses" if paper_boundary else "_hypotheses"
+        if getattr(self, name) is None:
             loc = ScalelessLocalizer(self.prepared, encoder)
-            self._hypotheses = [loc.hypotheses(self.rec.robot.outer_scan(i)) for i in range(len(self.rec.robot))]
-        return self._hypotheses
+            setattr(self, name, [loc.hypotheses(self.rec.robot.outer_scan(i, paper_boundary))
+                                 for i in range(len(self.rec.robot))])
+        return getattr(self, name)
 
 
 def setup_scene(spec: RouteSpec, encoder: SceneEncoder, config: LocalizerConfig = LocalizerConfig()) -> SceneSetup:
@@ -145,14 +164,14 @@ def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: 
                 variant: str = "kit", snapshot_frames: tuple[int, ...] = (),
                 filter_config: LocalizerConfig | None = None) -> Episode:
     """The paper's method on a recording (``start``: ``tracking`` from the noisy true pose, or ``global``;
-    ``variant``: the filter of :data:`OURS_VARIANTS`, ``paper`` or ``kit``, or ``filter_config``, a
-    :class:`LocalizerConfig` whose filter and sensor model replace the variant's; the particles and
-    hypotheses of ``snapshot_frames`` are kept for figures)."""
+    ``variant``: one of :data:`OURS_VARIANTS` (``paper``, ``kit``, ``kit-paper-boundary``), or
+    ``filter_config``, a :class:`LocalizerConfig` whose filter and sensor model replace the variant's; the
+    particles and hypotheses of ``snapshot_frames`` are kept for figures)."""
     if variant not in OURS_VARIANTS:
-        raise FpreproError(f"unknown filter variant {variant!r}; use {' or '.join(OURS_VARIANTS)}")
-    rec = setup.rec
+        raise FpreproError(f"unknown variant of ours {variant!r}; use one of {', '.join(OURS_VARIANTS)}")
+    rec, v = setup.rec, OURS_VARIANTS[variant]
     loc = ScalelessLocalizer(setup.prepared, encoder, np.random.default_rng(seed),
-                             filter_config=filter_config or OURS_VARIANTS[variant])
+                             filter_config=filter_config or v.filter)
     if start == "global":
         loc.start_global()
     else:
@@ -160,7 +179,7 @@ def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: 
         s = rec.truth.meters_per_pixel              # the evaluator converts the start into the floorplan frame
         loc.start_tracking(Pose2D(p.x / s, p.y / s, p.theta))
     poses, scales, scale_std, accepted, snaps = [], [], [], 0, {}
-    for i, hyps in enumerate(setup.hypotheses(encoder)):
+    for i, hyps in enumerate(setup.hypotheses(encoder, v.paper_boundary)):
         out = loc.filter_step(hyps, rec.robot.increment(i))
         if i in snapshot_frames:
             snaps[i] = (loc.pf.particles.copy(), list(hyps))

@@ -5,7 +5,8 @@ or generated through far-apart FTG nodes for any other plan) is driven once per 
 by the simulator's scripted driver in the cluttered world, one LiDAR frame per 0.1 s.  Two streams
 are stored apart:
 
-- :class:`RobotStream` -- what the robot side may read: per frame the outer boundary (III-B.2), the
+- :class:`RobotStream` -- what the robot side may read: per frame the outer boundary (III-B.2; by the
+  robot's ``[perception] boundary_estimator`` and, beside it, by the paper's largest distance), the
   raw horizontal slice as a 2-D laser scan (metres, sensor frame, 360 beams), the noisy odometry
   increment (metres, radians, in the previous odometry pose's frame) and the time stamp;
 - :class:`TruthStream` -- the evaluator's: true poses (world metres) and the true metres per pixel.
@@ -31,7 +32,7 @@ from fprepro.floorplan import cleanup
 from fprepro.floorplan.sources import RAW, open_floorplan
 from fprepro.geometry import Pose2D, pixels_to_meters
 from fprepro.perception import boundary as boundary_module
-from fprepro.perception.boundary import outer_boundary, raw_slice
+from fprepro.perception.boundary import outer_boundary_of, raw_slice
 from fprepro.paths import REPO, cache_dir, code_version, config_hash, file_sha256
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
@@ -73,12 +74,16 @@ class RobotStream:
     slice_hit: np.ndarray       # (n, beams) bool
     odometry: np.ndarray        # (n, 3) dx, dy (m), dtheta (rad) in the previous odometry frame
     max_range: float
+    outer_max: np.ndarray | None = None       # (n, beams) m: the paper's outer boundary (largest distance per bin)
+    outer_max_hit: np.ndarray | None = None   # (n, beams) bool
 
     def __len__(self) -> int:
         return int(self.stamps.size)
 
-    def outer_scan(self, i: int) -> Scan:
-        return Scan(self.outer[i].astype(np.float64), self.max_range, "m", 0.0, self.outer_hit[i])
+    def outer_scan(self, i: int, paper_boundary: bool = False) -> Scan:
+        """Frame ``i``'s outer boundary: the robot's (``boundary_estimator``), or the paper's maximum."""
+        r, hit = (self.outer_max, self.outer_max_hit) if paper_boundary else (self.outer, self.outer_hit)
+        return Scan(r[i].astype(np.float64), self.max_range, "m", 0.0, hit[i])
 
     def slice_scan(self, i: int) -> Scan:
         return Scan(self.slice[i].astype(np.float64), self.max_range, "m", 0.0, self.slice_hit[i])
@@ -157,7 +162,8 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
         raise FpreproError(f"{spec.name}: a route needs at least two places")
     if spec.odometry_scale != 1.0:
         env = replace(env, odometry=type(env.odometry)(*(spec.odometry_scale * a for a in asdict(env.odometry).values())))
-    rows = {k: [] for k in ("stamps", "outer", "outer_hit", "slice", "slice_hit", "odometry", "truth")}
+    rows = {k: [] for k in ("stamps", "outer", "outer_hit", "slice", "slice_hit", "odometry", "truth", "outer_max",
+                            "outer_max_hit")}
     p = env.perception
     with make_simulation(_plan(spec), spec.meters_per_pixel, route_start(spec.places_px), spec.clutter, spec.seed, env,
                          spec.wall_height) as sim:
@@ -175,11 +181,12 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
             # a driver that touched something turns on the spot towards its path before going on
             blocked = sim.command(0.0 if blocked else v, w).collided
             obs = sim.observe()
-            ob = outer_boundary(obs.cloud, p.beams, p.boundary_min_height, p.boundary_max_height)
+            ob, om = outer_boundary_of(obs.cloud, p), outer_boundary_of(obs.cloud, replace(p, boundary_estimator="max"))
             rs = raw_slice(obs.cloud, p.beams, p.slice_max_elevation_deg)
             d = obs.odometry.delta
             for k, val in (("stamps", obs.stamp), ("outer", ob.ranges), ("outer_hit", ob.hit), ("slice", rs.ranges),
-                           ("slice_hit", rs.hit), ("odometry", (d.x, d.y, d.theta)), ("truth", sim.robot.pose.as_array())):
+                           ("slice_hit", rs.hit), ("odometry", (d.x, d.y, d.theta)), ("truth", sim.robot.pose.as_array()),
+                           ("outer_max", om.ranges), ("outer_max_hit", om.hit)):
                 rows[k].append(val)
         max_range = float(env.lidar.max_range)
     if len(rows["stamps"]) < 2:
@@ -189,7 +196,8 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
                            f"{spec.kidnap_at_s:g} s; choose an earlier --kidnap-at")
     rec = Recording(spec, RobotStream(np.array(rows["stamps"]), np.array(rows["outer"], np.float32),
                                       np.array(rows["outer_hit"]), np.array(rows["slice"], np.float32),
-                                      np.array(rows["slice_hit"]), np.array(rows["odometry"]), max_range),
+                                      np.array(rows["slice_hit"]), np.array(rows["odometry"]), max_range,
+                                      np.array(rows["outer_max"], np.float32), np.array(rows["outer_max_hit"])),
                     TruthStream(np.array(rows["truth"]), spec.meters_per_pixel, kidnap_frame), key)
     if cache:
         _save(path, rec)
@@ -204,7 +212,8 @@ def _save(path, rec: Recording) -> None:
     r, t = rec.robot, rec.truth
     tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")   # one per process: sweep workers record in parallel
     np.savez_compressed(tmp, stamps=r.stamps, outer=r.outer, outer_hit=r.outer_hit, slice=r.slice,
-                        slice_hit=r.slice_hit, odometry=r.odometry, max_range=r.max_range,
+                        slice_hit=r.slice_hit, odometry=r.odometry, max_range=r.max_range, outer_max=r.outer_max,
+                        outer_max_hit=r.outer_max_hit,
                         truth=t.poses_m, meters_per_pixel=t.meters_per_pixel,
                         kidnap_frame=-1 if t.kidnap_frame is None else t.kidnap_frame)
     tmp.replace(path)
@@ -213,7 +222,7 @@ def _save(path, rec: Recording) -> None:
 def _load(path, spec: RouteSpec, key: str) -> Recording:
     z = np.load(path)
     robot_stream = RobotStream(z["stamps"], z["outer"], z["outer_hit"], z["slice"], z["slice_hit"], z["odometry"],
-                               float(z["max_range"]))
+                               float(z["max_range"]), z["outer_max"], z["outer_max_hit"])
     k = int(z["kidnap_frame"])
     return Recording(spec, robot_stream, TruthStream(z["truth"], float(z["meters_per_pixel"]), None if k < 0 else k),
                      key)

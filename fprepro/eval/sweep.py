@@ -509,7 +509,18 @@ def table2_from_rows(rows: list[dict], env: Environment | None = None) -> dict:
     kit = next(r[0] for r in TABLE2_ROWS if r[1] == "ours" and r[3] == "kit")
     table["scale_end"] = {sc: {"estimate": [x["scale_estimate"] for x in cells.get((kit, sc), [])],
                                "true": env.scene(sc).true_meters_per_pixel} for sc in scenes}
+    table["scale_error"] = {r[0]: {sc: scale_errors(cells.get((r[0], sc), [])) for sc in scenes}
+                            for r in TABLE2_ROWS if r[1] == "ours" and (r[0], scenes[0]) in cells}
     return table
+
+
+def scale_errors(episodes: list[dict]) -> dict:
+    """Ours' scale at the end of a route, per seed: its error against the true scale and the relative std
+    the robot reported with it (both in per cent; None where the robot had no estimate)."""
+    pct = lambda v: None if v is None else round(100.0 * v, 3)
+    return {"error_pct": [pct(None if x["scale_estimate"] is None else x["scale_estimate"] / x["scale_true"] - 1)
+                          for x in episodes],
+            "reported_std_pct": [pct(x["scale_rel_std"]) for x in episodes]}
 
 
 def _nav_metrics(routes: list[dict]) -> dict:
@@ -559,6 +570,7 @@ def scale_from_rows(rows: list[dict]) -> dict:
                                                                              if x["param"] == s])))
                            for s in SCALES_GIVEN}
         out["ours"][sc] = dict(zip(("ate_m", "ate_std"), _mean_std([x["ate_m"] for x in cells["ours", sc]])))
+        out["ours"][sc]["scale"] = scale_errors(cells["ours", sc])
     return out
 
 

@@ -1,11 +1,13 @@
 """Figures of paper III-D: Fig. 8 (the two layers, interlayer edges, a planned path) and Fig. 9 (one
-augmentation step: nodes added, merged, removed).  Floorplan pixels (x = column, y = row)."""
+augmentation step: nodes added, merged, removed).  Floorplan pixels (x = column, y = row).  ``overlays``:
+what the evaluator knows and the plan does not draw (the furniture), :class:`fprepro.plotting.EvaluatorOverlay`
+masks built on the evaluator side."""
 from __future__ import annotations
 
 import numpy as np
 
 from fprepro.graph.hierarchical import FLOORPLAN, INTERLAYER, WAYPOINT, AugmentResult, HierarchicalGraph
-from fprepro.plotting import plan_view
+from fprepro.plotting import EvaluatorOverlay, plan_view
 
 STYLE = {FLOORPLAN: dict(color="tab:blue", lw=1.2), WAYPOINT: dict(color="tab:orange", lw=1.6),
          INTERLAYER: dict(color="0.55", lw=0.7, ls="--")}
@@ -18,10 +20,11 @@ def _segments(h: HierarchicalGraph, layer: str) -> np.ndarray:
 
 
 def draw_hierarchical(ax, free: np.ndarray, h: HierarchicalGraph, path: list | None = None,
-                      focus: np.ndarray | None = None, margin: float = 60.0) -> None:
+                      focus: np.ndarray | None = None, margin: float = 60.0,
+                      overlays: tuple[EvaluatorOverlay, ...] = ()) -> None:
     """Fig. 8: floorplan layer (blue), waypoint layer (orange), interlayer edges (dashed), a node path (red)."""
     from matplotlib.collections import LineCollection   # matplotlib only when drawing
-    plan_view(ax, free, focus, margin)
+    plan_view(ax, free, focus, margin, overlays)
     for layer in (INTERLAYER, FLOORPLAN, WAYPOINT):
         seg = _segments(h, layer)
         if len(seg):
@@ -38,10 +41,11 @@ def draw_hierarchical(ax, free: np.ndarray, h: HierarchicalGraph, path: list | N
 
 
 def draw_augmentation(ax, free: np.ndarray, before: HierarchicalGraph, after: HierarchicalGraph,
-                      result: AugmentResult, subgraph_px: np.ndarray, margin: float = 50.0) -> None:
+                      result: AugmentResult, subgraph_px: np.ndarray, margin: float = 50.0,
+                      overlays: tuple[EvaluatorOverlay, ...] = ()) -> None:
     """Fig. 9: the subgraph in the floorplan frame (+), and the waypoint nodes added, merged, removed."""
     _, old = before.layer_xy(WAYPOINT)
-    plan_view(ax, free, np.vstack([subgraph_px, old]) if len(old) else subgraph_px, margin)
+    plan_view(ax, free, np.vstack([subgraph_px, old]) if len(old) else subgraph_px, margin, overlays)
     if len(old):
         ax.scatter(*old.T, s=14, marker="s", color="0.6", label=f"waypoint nodes before ({len(old)})")
     ax.scatter(*subgraph_px.T, s=30, marker="+", color="tab:purple", label=f"subgraph nodes ({len(subgraph_px)})")

@@ -228,23 +228,38 @@ class ScaleEstimator:
     Keeps the log-scales of the most recent ``window`` accepted hypotheses,
     weighted by IoU (``weight_by_iou``); the estimate is ``exp`` of their
     weighted median, and its uncertainty is ``1.4826 * MAD / sqrt(n_eff)`` in log
-    space (``n_eff = (sum w)^2 / sum w^2``), reported as a relative standard
-    deviation.  The median ignores up to half of the fits being wrong (a scale
-    off by 2x from a wrong SIFT match).
+    space, reported as a relative standard deviation.  The median ignores up to
+    half of the fits being wrong (a scale off by 2x from a wrong SIFT match).
+
+    ``n_eff`` counts *independent* fits.  The fits of one frame share its outer boundary, and those of
+    consecutive frames the same view of the same room, so their errors (a piece of furniture against a
+    wall, a door the drawing has and the world not) are common to all of them and do not average out.
+    With ``block_updates`` (default 20 updates, 2 s at the LiDAR's 10 Hz, about a metre of the driver's
+    path) the fits are grouped into blocks of that many consecutive updates and ``n_eff`` is at most the
+    number of blocks the window spans (the batch-means idea of MCMC error estimates); ``None`` treats
+    every fit as independent (``n_eff = (sum w)^2 / sum w^2``), which reported 0.1 % where the
+    scale was 0.5 % off.
     """
 
-    def __init__(self, window: int = 200, weight_by_iou: bool = True):
+    def __init__(self, window: int = 200, weight_by_iou: bool = True, block_updates: int | None = 20):
         if int(window) < 1:
             raise FpreproError(f"ScaleEstimator window must be at least 1, got {window!r}")
+        if block_updates is not None and int(block_updates) < 1:
+            raise FpreproError(f"ScaleEstimator block_updates must be at least 1 (or None), got {block_updates!r}")
         self.window = int(window)
         self.weight_by_iou = bool(weight_by_iou)
+        self.block_updates = None if block_updates is None else int(block_updates)
         self._log_scales: deque[float] = deque(maxlen=self.window)
         self._weights: deque[float] = deque(maxlen=self.window)
+        self._blocks: deque[int] = deque(maxlen=self.window)   # the block of updates each value came in
         self.count = 0                                  # accepted values ever seen
+        self.updates = 0                                # calls of update, with or without a value
         self._cache: dict = {}                          # value / relative_std until the next update
 
     def update(self, hypotheses: Sequence[PoseHypothesis]) -> float | None:
         """Add the hypotheses' scales (non-finite or non-positive ones are skipped); return :attr:`value`."""
+        block = self.updates // (self.block_updates or 1)
+        self.updates += 1
         for h in hypotheses:
             s = float(h.pixels_per_meter)
             if not np.isfinite(s) or s <= 0:
@@ -252,6 +267,7 @@ class ScaleEstimator:
             w = max(float(h.iou), 1e-6) if self.weight_by_iou else 1.0
             self._log_scales.append(np.log(s))
             self._weights.append(w)
+            self._blocks.append(block)
             self.count += 1
             self._cache = {}
         return self.value
@@ -283,6 +299,8 @@ class ScaleEstimator:
             return float("inf")
         mad = weighted_median(np.abs(v - weighted_median(v, w)), w)
         n_eff = w.sum() ** 2 / np.sum(w ** 2)
+        if self.block_updates is not None:
+            n_eff = min(n_eff, len(set(self._blocks)))
         s_log = 1.4826 * mad / np.sqrt(n_eff)
         return float(np.sqrt(np.expm1(s_log ** 2)))   # std / mean of a log-normal
 

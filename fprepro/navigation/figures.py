@@ -1,11 +1,12 @@
 """Figures of paper III-E / IV-C: MPPI rollouts around an obstacle, episode trajectories over the plan, a
-replanning event."""
+replanning event.  ``overlays``: what the evaluator knows and the plan does not draw (the furniture), as
+:class:`fprepro.plotting.EvaluatorOverlay` masks in floorplan pixels, built on the evaluator side."""
 from __future__ import annotations
 
 import numpy as np
 
 from fprepro.navigation.mppi import Mppi, ObstacleField
-from fprepro.plotting import plan_view
+from fprepro.plotting import EvaluatorOverlay, plan_view
 
 
 def draw_rollouts(ax, mppi: Mppi, field: ObstacleField, path: np.ndarray, trajectory: np.ndarray) -> None:
@@ -26,10 +27,10 @@ def draw_rollouts(ax, mppi: Mppi, field: ObstacleField, path: np.ndarray, trajec
 
 
 def draw_episodes(ax, free: np.ndarray, trajectories: dict[str, np.ndarray], start_px, goal_px,
-                  margin: float = 60.0) -> None:
+                  margin: float = 60.0, overlays: tuple[EvaluatorOverlay, ...] = ()) -> None:
     """Each method's driven trajectory (floorplan pixels) from start (circle) to goal (star)."""
     ends = np.array([start_px, goal_px], float)
-    plan_view(ax, free, np.vstack([ends] + [xy for xy in trajectories.values() if len(xy)]), margin)
+    plan_view(ax, free, np.vstack([ends] + [xy for xy in trajectories.values() if len(xy)]), margin, overlays)
     for label, xy in trajectories.items():
         if len(xy):
             ax.plot(*xy.T, "-", lw=1.8, label=label)
@@ -52,10 +53,10 @@ def biggest_replan(replans: list) -> int | None:
 
 
 def draw_replanning(ax, free: np.ndarray, trajectory_px: np.ndarray, replans: list, i: int,
-                    margin: float = 60.0) -> None:
+                    margin: float = 60.0, overlays: tuple[EvaluatorOverlay, ...] = ()) -> None:
     """Replan ``i``: the path before (dashed) and after (solid), and where the robot was (floorplan px)."""
     (t0, before), (t1, after) = replans[i - 1], replans[i]
-    plan_view(ax, free, np.vstack([before, after, trajectory_px]), margin)
+    plan_view(ax, free, np.vstack([before, after, trajectory_px]), margin, overlays)
     ax.plot(*trajectory_px.T, "-", color="0.4", lw=1.2, label="driven")
     ax.plot(*before.T, "--", color="tab:orange", lw=2, label=f"plan at t = {t0:.1f} s")
     ax.plot(*after.T, "-", color="tab:blue", lw=2, label=f"replanned at t = {t1:.1f} s")

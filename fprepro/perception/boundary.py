@@ -29,6 +29,25 @@ Both are :class:`fprepro.scan.Scan` objects with ``unit = "m"``.
 A return's bin is that of its ray's azimuth step (:func:`cloud_bins`): the range noise lies along
 the ray, so ``atan2(y, x)`` of a point is its ray's azimuth, and the bin of each of the sensor's
 ``azimuth_steps`` directions is computed once.
+
+**The far-cluster median (beyond the paper, the kit's default; ``estimator="max"`` is the paper's).**
+Under range noise of standard deviation ``sigma`` the largest of ``n`` returns of one wall lies about
+``sigma * E[max of n standard normals]`` beyond it (1.6 sigma for n = 12, 2.1 sigma for n = 35: 5-7 cm
+for the VLP-16's 3 cm), and of the bin's azimuth steps it takes the farthest, which at an oblique wall
+is not the range at the beam's angle.  So every room looks larger than drawn, by a few per cent at a few
+metres, and the SIFT scale with it.  The kit estimates the wall where the maximum only bounds it:
+
+1. per azimuth step ``s``, the *far cluster* -- the returns within ``far_window`` of the step's farthest
+   (the wall's own returns, which all lie at one XY distance up to the noise, while furniture in front of
+   it lies nearer) -- and its median ``m_s``;
+2. per beam, the same over its steps' ``m_s``: the median of those within ``far_window`` of the
+   farthest step (a step that only sees a tall piece of furniture drops out, as it would from the max).
+
+The median of a cluster that holds the wall's returns symmetrically is unbiased, and across a beam's
+steps the range varies about linearly, so the median is the range at the beam's centre.  A window of
+``far_window >= 3 sigma`` above the wall's median keeps its returns; ``sim.config`` checks it against
+the sensor's noise.  Low furniture is still seen over: the rings that pass it hit the wall, and the
+wall's returns are the far cluster.
 """
 from __future__ import annotations
 
@@ -36,8 +55,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from fprepro.errors import FpreproError
 from fprepro.scan import DEFAULT_BEAMS, Scan
-from fprepro.sensors import PointCloud
+from fprepro.sensors import PerceptionSpec, PointCloud
 
 
 def angle_bins(x: np.ndarray, y: np.ndarray, beams: int) -> np.ndarray:
@@ -76,18 +96,67 @@ def _scan(r: np.ndarray, hit: np.ndarray, max_range: float) -> Scan:
     return Scan(np.minimum(_fill_empty(r, hit), max_range), float(max_range), "m", 0.0, hit)
 
 
+BOUNDARY_ESTIMATORS = ("far-median", "max")     # the kit's default, the paper's largest distance
+
+
+def _sorted_groups(values: np.ndarray, groups: np.ndarray, n: int):
+    """``values`` sorted by (group, value), their groups, and each group's start and count (``n`` groups)."""
+    order = np.lexsort((values, groups))
+    counts = np.bincount(groups, minlength=n)
+    return values[order], groups[order], np.cumsum(counts) - counts, counts
+
+
+def far_cluster_median(values: np.ndarray, groups: np.ndarray, n: int, window: float) -> np.ndarray:
+    """``(n,)`` per group: the median of its values within ``window`` of its largest (NaN: an empty group)."""
+    v, g, start, count = _sorted_groups(np.asarray(values, np.float64), np.asarray(groups, np.int64), n)
+    far = np.full(n, -np.inf)
+    has = count > 0
+    far[has] = v[start[has] + count[has] - 1]
+    near = v >= far[g] - window
+    v, g = v[near], g[near]                        # still sorted by (group, value)
+    count = np.bincount(g, minlength=n)
+    start = np.cumsum(count) - count
+    out = np.full(n, np.nan)
+    has = count > 0
+    lo, hi = start[has] + (count[has] - 1) // 2, start[has] + count[has] // 2
+    out[has] = 0.5 * (v[lo] + v[hi])
+    return out
+
+
+def _far_median_ranges(cloud: PointCloud, keep: np.ndarray, r: np.ndarray, beams: int,
+                       window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per beam: the far-cluster median over its azimuth steps' far-cluster medians, and whether it has one."""
+    steps = int(cloud.azimuth_steps)
+    per_step = far_cluster_median(r, cloud.azimuth[keep], steps, window)
+    seen = np.flatnonzero(np.isfinite(per_step))
+    per_beam = far_cluster_median(per_step[seen], azimuth_bins(steps, int(beams))[seen], beams, window)
+    hit = np.isfinite(per_beam)
+    return np.where(hit, per_beam, 0.0), hit
+
+
 def outer_boundary(cloud: PointCloud, beams: int = DEFAULT_BEAMS, min_height: float = 0.15,
-                   max_height: float = 2.2) -> Scan:
-    """The outer boundary (largest XY distance per angle bin, ground and ceiling returns left out)."""
+                   max_height: float = 2.2, estimator: str = "far-median", far_window: float = PerceptionSpec.boundary_far_window) -> Scan:
+    """The outer boundary per angle bin, ground and ceiling returns left out: ``estimator="max"`` the
+    paper's largest XY distance, ``"far-median"`` the kit's far-cluster median (module docstring)."""
+    if estimator not in BOUNDARY_ESTIMATORS:
+        raise FpreproError(f"unknown outer-boundary estimator {estimator!r}; use one of {', '.join(BOUNDARY_ESTIMATORS)}")
     p = cloud.points
     z = p[:, 2] + cloud.sensor_height
     keep = (z >= min_height) & (z <= max_height)
-    x, y = p[keep, 0].astype(np.float64), p[keep, 1].astype(np.float64)
+    r = np.hypot(p[keep, 0].astype(np.float64), p[keep, 1].astype(np.float64))
+    if estimator == "far-median":
+        ranges, hit = _far_median_ranges(cloud, keep, r, beams, far_window)
+        return _scan(ranges, hit, cloud.max_range)
     b = cloud_bins(cloud, keep, beams)
-    r = np.zeros(beams)
-    np.maximum.at(r, b, np.hypot(x, y))
-    hit = np.bincount(b, minlength=beams) > 0
-    return _scan(r, hit, cloud.max_range)
+    ranges = np.zeros(beams)
+    np.maximum.at(ranges, b, r)
+    return _scan(ranges, np.bincount(b, minlength=beams) > 0, cloud.max_range)
+
+
+def outer_boundary_of(cloud: PointCloud, spec: PerceptionSpec) -> Scan:
+    """:func:`outer_boundary` with the robot's ``[perception]`` settings (beams, heights, estimator)."""
+    return outer_boundary(cloud, spec.beams, spec.boundary_min_height, spec.boundary_max_height,
+                          spec.boundary_estimator, spec.boundary_far_window)
 
 
 def raw_slice(cloud: PointCloud, beams: int = DEFAULT_BEAMS, max_elevation_deg: float = 1.5) -> Scan:

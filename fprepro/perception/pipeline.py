@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 from fprepro.geometry import Pose2D
 from fprepro.floorplan.gvd import brushfire_gvd
-from fprepro.perception.boundary import outer_boundary, raw_slice
+from fprepro.perception.boundary import outer_boundary_of, raw_slice
 from fprepro.perception.occupancy import EgocentricMap, FlatMap
 from fprepro.perception.waypoints import WaypointSubgraph, waypoint_subgraph
 from fprepro.scan import Scan
@@ -54,7 +54,7 @@ class Perception:
     def boundaries(self, cloud: PointCloud) -> tuple[Scan, Scan]:
         """Outer boundary and raw slice of one frame (sensor frame, metres)."""
         s = self.spec
-        return (outer_boundary(cloud, s.beams, s.boundary_min_height, s.boundary_max_height),
+        return (outer_boundary_of(cloud, s),
                 raw_slice(cloud, s.beams, s.slice_max_elevation_deg))
 
     def step(self, obs: Observation, waypoints: bool = True) -> PerceptionResult:

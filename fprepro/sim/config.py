@@ -22,6 +22,7 @@ from fprepro.floorplan.sources import open_floorplan
 from fprepro.geometry import Pose2D, check_scale
 from fprepro.paths import ENVIRONMENT, REPO
 from fprepro.navigation.mppi import MppiConfig
+from fprepro.perception.boundary import BOUNDARY_ESTIMATORS
 from fprepro.sensors import LIDAR_BACKENDS, LidarSpec, NavigationSpec, PerceptionSpec, RobotSpec
 
 
@@ -218,12 +219,27 @@ def check_environment(env: Environment) -> None:
         raise FpreproError(f"robot.toml: inconsistent lidar {l}")
     if l.backend not in LIDAR_BACKENDS:
         raise FpreproError(f"robot.toml [lidar] backend = {l.backend!r}; use one of {', '.join(LIDAR_BACKENDS)}")
+    check_boundary(env.perception, l)
     if not env.default_clutter.kinds:
         raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
     n = env.navigation
     if not 0 < n.stop_distance <= n.goal_tolerance or n.d_min <= 0 or n.floorplan_weight < 1 or n.replan_period <= 0:
         raise FpreproError(f"robot.toml [navigation]: inconsistent {n} (0 < stop_distance <= goal_tolerance, "
                            "d_min > 0, floorplan_weight >= 1, replan_period > 0)")
+
+
+def check_boundary(p: PerceptionSpec, lidar: LidarSpec) -> None:
+    """robot.toml [perception] boundary_estimator: a known one; the far-median's window must hold the wall's
+    own returns, at least 3 x the range noise above their median (fprepro/perception/boundary.py)."""
+    if p.boundary_estimator not in BOUNDARY_ESTIMATORS:
+        raise FpreproError(f"robot.toml [perception] boundary_estimator = {p.boundary_estimator!r}; use one of "
+                           f"{', '.join(BOUNDARY_ESTIMATORS)}")
+    if p.boundary_estimator == "far-median" and not p.boundary_far_window >= 3 * lidar.range_noise_sigma:
+        raise FpreproError(f"robot.toml [perception] boundary_far_window = {p.boundary_far_window} m is under 3 x "
+                           f"[lidar] range_noise_sigma ({lidar.range_noise_sigma} m); widen it to at least "
+                           f"{3 * lidar.range_noise_sigma:g} m")
+    if not p.boundary_far_window > 0:
+        raise FpreproError(f"robot.toml [perception] boundary_far_window must be positive, got {p.boundary_far_window}")
 
 
 def floorplan_for(scene: SceneSpec) -> Floorplan:
