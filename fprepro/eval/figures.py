@@ -101,6 +101,8 @@ def draw_particles(free: np.ndarray, ep: Episode, title: str = "", overlays: tup
             ax.plot(h.pose.x, h.pose.y, "r+", ms=10, mew=2)
         ax.plot(*truth[f], "o", ms=8, mfc="none", mec="tab:green", mew=2)
         ax.set_title(f"frame {f}: {len(hyps)} accepted fit(s)", fontsize=9)
+    if overlays:
+        np.atleast_1d(axes)[0].legend(loc="upper left", fontsize=7, framealpha=0.9)
     fig.suptitle(title)
     fig.tight_layout()
     return fig

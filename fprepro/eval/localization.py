@@ -294,7 +294,19 @@ def table2_markdown(table: dict) -> str:
                  f"{seeds} seed(s). {table['note']}. The office columns are a simulated stand-in for the paper's "
                  "real-world routes (a ~77.5 m² generated office, three times the odometry noise), not a "
                  "real robot.")
+    lines += [""] + scale_error_lines(table.get("scale_error", {}))
     return "\n".join(lines)
+
+
+def scale_error_lines(scale_error: dict) -> list[str]:
+    """Ours' scale error at the end of each route beside the relative std the robot reported (Markdown
+    bullets, one per row of ours; the mean over seeds of each)."""
+    def cell(v: dict) -> str:
+        err = [e for e in v["error_pct"] if e is not None]
+        std = [e for e in v["reported_std_pct"] if e is not None]
+        return "no estimate" if not err else f"{np.mean(err):+.2f} % (reported ± {np.mean(std):.2f} %)"
+    return [f"- {row}: scale error at the end of the route " + ", ".join(f"{sc} {cell(v)}" for sc, v in per_scene.items())
+            for row, per_scene in scale_error.items()]
 
 
 def write_table2(table: dict) -> tuple:

@@ -185,8 +185,8 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
             rs = raw_slice(obs.cloud, p.beams, p.slice_max_elevation_deg)
             d = obs.odometry.delta
             for k, val in (("stamps", obs.stamp), ("outer", ob.ranges), ("outer_hit", ob.hit), ("slice", rs.ranges),
-                           ("slice_hit", rs.hit), ("odometry", (d.x, d.y, d.theta)), ("truth", sim.robot.pose.as_array()),
-                           ("outer_max", om.ranges), ("outer_max_hit", om.hit)):
+                           ("slice_hit", rs.hit), ("odometry", (d.x, d.y, d.theta)),
+                           ("truth", sim.robot.pose.as_array()), ("outer_max", om.ranges), ("outer_max_hit", om.hit)):
                 rows[k].append(val)
         max_range = float(env.lidar.max_range)
     if len(rows["stamps"]) < 2:

@@ -6,7 +6,9 @@ the XY plane and recording the largest distance at each angle."  For beam
 :mod:`fprepro.scan`) the bin holds every return whose azimuth
 ``atan2(y, x)`` lies within half a beam spacing of it, and
 
-    r_i = max { sqrt(x^2 + y^2) : (x, y, z) in bin i,  h_min <= z + h_sensor <= h_max }.
+    r_i = max { sqrt(x^2 + y^2) : (x, y, z) in bin i,  h_min <= z + h_sensor <= h_max }
+
+(``estimator="max"``; the kit's default estimates the same wall without the maximum's noise excess, below).
 
 Returns from the ground (below ``h_min`` above the floor) and from the
 ceiling (above ``h_max``) are left out first: they are not the walls the
@@ -134,12 +136,13 @@ def _far_median_ranges(cloud: PointCloud, keep: np.ndarray, r: np.ndarray, beams
     return np.where(hit, per_beam, 0.0), hit
 
 
-def outer_boundary(cloud: PointCloud, beams: int = DEFAULT_BEAMS, min_height: float = 0.15,
-                   max_height: float = 2.2, estimator: str = "far-median", far_window: float = PerceptionSpec.boundary_far_window) -> Scan:
+def outer_boundary(cloud: PointCloud, beams: int = DEFAULT_BEAMS, min_height: float = 0.15, max_height: float = 2.2,
+                   estimator: str = "far-median", far_window: float = PerceptionSpec.boundary_far_window) -> Scan:
     """The outer boundary per angle bin, ground and ceiling returns left out: ``estimator="max"`` the
     paper's largest XY distance, ``"far-median"`` the kit's far-cluster median (module docstring)."""
     if estimator not in BOUNDARY_ESTIMATORS:
-        raise FpreproError(f"unknown outer-boundary estimator {estimator!r}; use one of {', '.join(BOUNDARY_ESTIMATORS)}")
+        raise FpreproError(f"unknown outer-boundary estimator {estimator!r}; use one of "
+                           f"{', '.join(BOUNDARY_ESTIMATORS)}")
     p = cloud.points
     z = p[:, 2] + cloud.sensor_height
     keep = (z >= min_height) & (z <= max_height)
