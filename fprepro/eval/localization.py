@@ -64,13 +64,13 @@ LI_RADIUS_M = 0.5                     # Li et al.: correction within this distan
 LI_RESET_STD = (0.05, 0.05, 0.02)     # m, m, rad: noise of the handed-over pose (assumption)
 PROFILE_FRAMES = {"quick": 250, "full": 3000}
 RECOVERY_M = 0.5                      # global start / kidnapping: recovered once the error stays below this
-# (row, method, scale handed over, ours' filter variant, the paper's row it is compared with)
+# (row, method, scale handed over, ours' variant, the paper's row it is compared with); the kit's own row last
 TABLE2_ROWS = (("AMCL (s=1.0)", "amcl", 1.0, None, "AMCL (s=1.0)"), ("AMCL (s=0.5)", "amcl", 0.5, None, "AMCL (s=0.5)"),
                ("Li et al. (s=0.5)", "li", 0.5, None, "Li et al. (s=0.5)"),
                ("AMCL (s=2.0)", "amcl", 2.0, None, "AMCL (s=2.0)"), ("Li et al. (s=2.0)", "li", 2.0, None, "Li et al. (s=2.0)"),
                ("Ours (paper's filter)", "ours", None, "paper", "Ours"),
-               ("Ours (kit: outlier floor + sensor resetting)", "ours", None, "kit", "Ours"),
                ("Ours (kit filter, paper's outer boundary: max per angle)", "ours", None, "kit-paper-boundary", "Ours"),
+               ("Ours (kit: outlier floor + sensor resetting)", "ours", None, "kit", "Ours"),
                ("AMCL (s=1.0), clutter-free laser [diagnostic]", "amcl-clean", 1.0, None, None))
 # the diagnostic row: AMCL on the floorplan's own virtual scan at the true pose instead of the raw slice
 # (an evaluator-side oracle laser that sees no furniture), to show what the furniture costs AMCL
