@@ -74,8 +74,9 @@ def _localize_parser(sub) -> None:
     p.add_argument("--kidnap-at", dest="kidnap_at", type=float, default=None, metavar="SECONDS",
                    help="teleport the robot ahead along its route at this time (recorded apart; the JSON gains "
                         "kidnap_frame and recovered_after_frames)")
-    p.add_argument("--variant", choices=("kit", "paper"), default="kit",
-                   help="ours: kit (outlier floor + sensor resetting, default) or the paper's plain filter")
+    p.add_argument("--variant", choices=("kit", "paper", "kit-paper-boundary"), default="kit",
+                   help="ours: kit (outlier floor + sensor resetting, robust outer boundary; default), the paper's "
+                        "plain filter, or the kit's filter on the paper's outer boundary (max per angle)")
     p.add_argument("--recovery-alphas", dest="recovery", type=float, nargs=2, default=None,
                    metavar=("SLOW", "FAST"), help="AMCL / Li: recovery_alpha_slow and _fast (nav2 default 0 0)")
     p.add_argument("--seed", type=int, default=0, metavar="K")

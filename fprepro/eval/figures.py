@@ -41,7 +41,7 @@ def _over_time(fig, ax, ylabel: str, title: str):
 
 
 def truth_px(ep: Episode) -> np.ndarray:
-    return ep.rec.truth.poses_m[:, :2] / ep.rec.truth.meters_per_pixel
+    return ep.rec.truth.poses_px()[:, :2]          # through the world's drawing <-> world map (as-built)
 
 
 def furniture_overlay(free: np.ndarray, meters_per_pixel: float, clutter: ClutterSpec,

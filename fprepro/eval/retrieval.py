@@ -58,8 +58,9 @@ def world_observations(scene: str, n: int, seed: int = 0, beams: int = 360,
                          disable=not progress, leave=False):
             sim.teleport(pose_m := pose_pixels_to_meters(pose, s))          # world grid -> world metres
             cloud = sim.observe().cloud
-            scans.append(outer_boundary(cloud, beams, env.perception.boundary_min_height,
-                                        env.perception.boundary_max_height))
+            pp = env.perception
+            scans.append(outer_boundary(cloud, beams, pp.boundary_min_height, pp.boundary_max_height,
+                                        pp.boundary_estimator, pp.boundary_far_window))
             xy.append(tuple(sim.world.frame.to_floorplan_px(pose_m.xy)))   # the true position in the drawing
     return np.array(xy, float), scans
 
