@@ -40,6 +40,7 @@ class Claim:
     verdict: str        # holds | tie | fails (:data:`VERDICTS`)
     kit: str            # the kit's numbers behind the verdict
     asserted: bool      # notebook 09 asserts it (a tie does not pass an asserted claim)
+    reason: str = ""    # where it does not hold: the measured reason, from the tables passed in
 
     @property
     def holds(self) -> bool:
@@ -71,7 +72,25 @@ def _ate(t2: dict) -> dict:
     return _cells(t2, "ate_m")
 
 
-def table2_claims(t2: dict) -> list[Claim]:
+def _amcl_reason(a: dict, best: str, discrepancy: dict | None) -> str:
+    """Why AMCL at the true scale is not the best row, from the diagnostic row and the discrepancy sweep."""
+    text = (f"with a laser that sees no furniture (the diagnostic row) AMCL reaches {a[DIAGNOSTIC]} m against "
+            f"{a[AMCL['1.0']]} m on the raw slice, so the furniture the floorplan does not show costs it "
+            f"{a[AMCL['1.0']].mean - a[DIAGNOSTIC].mean:.3f} m")
+    text += ("; and even the furniture-free laser is " + ("not " if a[DIAGNOSTIC].mean > a[best].mean else "")
+             + f"below {best} ({a[best]} m)")
+    if discrepancy is not None:
+        # the discrepancy sweep's answers: loaded only when its table is passed in
+        from fprepro.eval.discrepancy import best_localization_row
+        where = [f"{axis} {v}" for axis, vals in best_localization_row(discrepancy).items()
+                 for v, (row, _) in vals.items() if row == AMCL["1.0"]]
+        text += ("; in the floorplan-discrepancy sweep AMCL at the true scale is the best row "
+                 + (f"at {', '.join(where)}" if where else "at no swept clutter density or as-built error"))
+    return text
+
+
+def table2_claims(t2: dict, discrepancy: dict | None = None) -> list[Claim]:
+    """Table II's claims; ``discrepancy``: the floorplan-discrepancy sweep's table, for the reasons."""
     a = _ate(t2)
     wrong = min((a[AMCL["0.5"]], a[AMCL["2.0"]]), key=lambda c: c.mean)
     rows = {r: c for r, c in a.items() if r != DIAGNOSTIC}
@@ -81,7 +100,8 @@ def table2_claims(t2: dict) -> list[Claim]:
     li_vs_amcl = [ordering(a[LI[s]], a[AMCL[s]], True) for s in LI]
     return [
         Claim("II", "AMCL with the true scale (s=1.0) has the lowest ATE of all rows", best_of(AMCL["1.0"], rows, True),
-              f"lowest: {best} {a[best]} m; AMCL (s=1.0) {a[AMCL['1.0']]} m", False),
+              f"lowest: {best} {a[best]} m; AMCL (s=1.0) {a[AMCL['1.0']]} m", False,
+              _amcl_reason(a, best, discrepancy)),
         Claim("II", "AMCL is best at the true scale: s=1.0 beats s=0.5 and s=2.0", ordering(a[AMCL["1.0"]], wrong, True),
               f"s=1.0 {a[AMCL['1.0']]} m; s=0.5 {a[AMCL['0.5']]} m; s=2.0 {a[AMCL['2.0']]} m", True),
         Claim("II", "ours, never told the scale, beats AMCL on a wrongly scaled map (s=0.5, 2.0)",
@@ -115,7 +135,8 @@ def table3_claims(t3: dict) -> list[Claim]:
 
 def _verdicts(claims: list[Claim]) -> str:
     label = {"holds": "holds", "tie": "**tie** (within one std)", "fails": "**fails**"}
-    return "\n".join(f"- {label[c.verdict]}: {c.paper} ({c.kit})" for c in claims)
+    return "\n".join(f"- {label[c.verdict]}: {c.paper} ({c.kit})"
+                     + (f". Measured reason: {c.reason}" if c.reason and not c.holds else "") for c in claims)
 
 
 def discussion(t2: dict, t3: dict, paper2: dict, paper3: dict) -> str:
