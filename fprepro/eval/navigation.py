@@ -21,10 +21,13 @@ from __future__ import annotations
 
 import json
 import time
+import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
+from scipy.ndimage import label
 from skimage.graph import MCP_Geometric
 
 from fprepro.errors import FpreproError
@@ -34,7 +37,7 @@ from fprepro.geometry import Pose2D, odometry_to_floorplan, relative_pose
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import PreparedFloorplan, ScalelessLocalizer
 from fprepro.navigation.agent import NavigationAgent
-from fprepro.paths import DATA, REPO, write_table
+from fprepro.paths import DATA, ENVIRONMENT, REPO, write_table
 from fprepro.perception.pipeline import Perception
 from fprepro.sensors import Observation, OdometryIncrement
 from fprepro.sim.config import Environment, SceneSpec, load_environment
@@ -165,20 +168,21 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
 def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Environment | None = None,
                  progress=None, pose: str = "truth", interpreter: InterpreterConfig | None = None,
                  encoder: SceneEncoder | None = None, prepared: PreparedFloorplan | None = None,
-                 step_times: list | None = None) -> list[RouteResult]:
+                 step_times: list | None = None, preset: str = "kit") -> list[RouteResult]:
     """``routes`` (``[(start_px, goal_px), ...]``) in sequence in ``scene``'s cluttered world, with the pose
     source ``pose`` (``truth`` or ``estimated``: the localization of III-C, one localizer for the whole
     sequence, so its scale estimate carries over from route to route).  ``interpreter`` and ``encoder``
     swap the FTG's making and the retrieval encoder (default: the kit's); ``prepared``: the plan's prepared
     floorplan for the localizer, when the caller has it already (a sweep builds it once per plan);
-    ``step_times``: see :func:`run_route`."""
+    ``step_times``: see :func:`run_route`; ``preset``: the planner's, ``paper`` or ``kit``
+    (:func:`fprepro.navigation.agent.planner_options`)."""
     if pose not in POSE_SOURCES:
         raise FpreproError(f"unknown pose source {pose!r}; use {' or '.join(POSE_SOURCES)}")
     env = env or load_environment()
     sc = env.scene(scene)
     plan = open_floorplan(sc.source, base=REPO)
     it = interpret(plan, interpreter) if interpreter is not None else interpret(plan)
-    agent = NavigationAgent.for_environment(method, it.graph, plan.free, env, seed)
+    agent = NavigationAgent.for_environment(method, it.graph, plan.free, env, seed, preset=preset)
     localizer = None
     if pose == "estimated":
         encoder = encoder if encoder is not None else load_encoder()
@@ -204,10 +208,10 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     """``n`` point-goal routes chained through FTG nodes the robot can reach (each route starts where the
     last ended), every one with a geodesic length in ``[min_m, max_m]`` (pixels out; seeded).
 
-    A route is kept only if it can be driven with ``margin_m`` to spare on each side of the robot
-    at most ``DETOUR_LIMIT`` times longer than its geodesic: a shortest way through a gap the robot fits by
-    a few centimetres (two pieces of furniture 0.45 m apart) is a test of the simulator's contact model,
-    not of the planner."""
+    The kit's draw (``margin_m > 0``): a route is kept only if it can be driven with ``margin_m`` to spare
+    on each side of the robot at most ``DETOUR_LIMIT`` times longer than its geodesic (a shortest way
+    through a gap the robot fits by a few centimetres is a test of the simulator's contact model, not of
+    the planner).  The paper's draw (IV-C, ``margin_m = 0``): every reachable goal of that length."""
     mpp = sim.world.meters_per_pixel
     cs, wide = robot_cspace(sim, radius_m), robot_cspace(sim, radius_m + margin_m)
     nodes = [n_ for n_ in graph.nodes if wide[int(graph.nodes[n_]["y"]), int(graph.nodes[n_]["x"])]]
@@ -217,6 +221,8 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     xy = np.array([[graph.nodes[k]["x"], graph.nodes[k]["y"]] for k in nodes], float) + 0.5
     rng = np.random.default_rng(seed)
     ok = wide[np.floor(xy[:, 1]).astype(int), np.floor(xy[:, 0]).astype(int)]    # the pixel geodesic_m checks
+    if margin_m <= 0:                                       # the paper's draw: the nodes the robot reaches
+        ok &= _in_largest_component(cs, xy)
     if ok.sum() < 2:
         raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive with room "
                            "to spare; is --meters-per-pixel right?")
@@ -234,7 +240,7 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
             continue
         try:
             g = geodesic_m(cs, here, cand, mpp)
-            ok = min_m <= g <= max_m and geodesic_m(wide, here, cand, mpp) <= DETOUR_LIMIT * g
+            ok = min_m <= g <= max_m and (margin_m <= 0 or geodesic_m(wide, here, cand, mpp) <= DETOUR_LIMIT * g)
         except FpreproError:
             continue
         if ok:
@@ -243,6 +249,14 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     if len(routes) < n:
         raise FpreproError(f"only {len(routes)} of {n} routes of {min_m:g}-{max_m:g} m found on this floorplan")
     return routes
+
+
+def _in_largest_component(cs: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Whether each point (px) lies in the connected part of ``cs`` that holds most of the points."""
+    labels, _ = label(cs, structure=np.ones((3, 3), bool))
+    own = labels[np.floor(xy[:, 1]).astype(int), np.floor(xy[:, 0]).astype(int)]
+    counts = np.bincount(own[own > 0]) if (own > 0).any() else np.zeros(1, int)
+    return (own > 0) & (own == int(np.argmax(counts)))
 
 
 USER_ROUTE_FRACTION = 0.35   # a user's plan: routes at least this fraction of its diagonal long (at most 5 m)
@@ -266,8 +280,36 @@ def user_scene(floorplan: str, meters_per_pixel: float, seed: int, n: int, env: 
 
 # ---------------------------------------------------------------------------- Table III
 
-TABLE3_ROWS = (("SLAM", "slam", "truth"), ("Floorplan Grid", "fp-grid", "truth"), ("F Node Only", "fp-nodes", "truth"),
-               ("Ours (F + W Node)", "ours", "truth"), ("Ours, estimated pose", "ours", "estimated"))
+class Table3Row(NamedTuple):
+    """A row of Table III: its label, the agent's method, the pose source, the planner preset
+    (:data:`fprepro.navigation.agent.PLANNER_PRESETS`) and the paper's row it is compared with."""
+
+    label: str
+    method: str
+    pose: str
+    preset: str
+    paper: str
+
+
+# The one list of Table III's methods (the sweeps reuse it): the paper's planners as the paper describes them
+# (straight edges of H, none of the kit's extensions; the baselines A* on their grid), then the kit's.
+TABLE3_ROWS = (Table3Row("SLAM (paper)", "slam", "truth", "paper", "SLAM"),
+               Table3Row("Floorplan Grid (paper)", "fp-grid", "truth", "paper", "Floorplan Grid"),
+               Table3Row("F Node Only (paper)", "fp-nodes", "truth", "paper", "F Node Only"),
+               Table3Row("Ours (paper)", "ours", "truth", "paper", "Ours (F + W Node)"),
+               Table3Row("SLAM", "slam", "truth", "kit", "SLAM"),
+               Table3Row("Floorplan Grid", "fp-grid", "truth", "kit", "Floorplan Grid"),
+               Table3Row("F Node Only", "fp-nodes", "truth", "kit", "F Node Only"),
+               Table3Row("Ours (F + W Node)", "ours", "truth", "kit", "Ours (F + W Node)"),
+               Table3Row("Ours, estimated pose", "ours", "estimated", "kit", "Ours (F + W Node)"))
+
+
+def table3_row(label: str) -> Table3Row:
+    """The row of :data:`TABLE3_ROWS` labelled ``label``."""
+    for row in TABLE3_ROWS:
+        if row.label == label:
+            return row
+    raise FpreproError(f"no Table III row {label!r}; its rows: {', '.join(r.label for r in TABLE3_ROWS)}")
 PROFILE_ROUTES = {"quick": 2, "full": 8}
 PROFILE_SCENES = {"quick": ("hm3d_1",), "full": None}      # None: every evaluation scene
 
@@ -278,10 +320,27 @@ def metrics(results: list[RouteResult]) -> dict:
             "routes": [r.summary() for r in results]}
 
 
-def scene_routes(scene: str, profile: str, env: Environment) -> list:
-    routes = list(env.scene(scene).nav_routes)
+ROUTE_SETS = ("paper", "kit")
+PAPER_ROUTES = ENVIRONMENT / "nav_routes_paper.toml"
+
+
+def paper_routes(scene: str) -> list:
+    """The scene's routes drawn the paper's way (IV-C: reachable goals, geodesic 5-12 m, no room-to-spare
+    filter), from ``environment/nav_routes_paper.toml`` (``tools/write_nav_routes.py --paper``)."""
+    table = tomllib.loads(PAPER_ROUTES.read_text()).get(scene, {})
+    return [((float(a), float(b)), (float(c), float(d))) for a, b, c, d in table.get("nav_routes", [])]
+
+
+def scene_routes(scene: str, profile: str, env: Environment, route_set: str = "paper") -> list:
+    """The first routes (per ``profile``) of ``scene``'s route set: ``paper`` (the default, the paper's
+    draw, :func:`paper_routes`) or ``kit`` (``nav_routes`` in scenes.toml: drivable with room to spare)."""
+    if route_set not in ROUTE_SETS:
+        raise FpreproError(f"unknown route set {route_set!r}; use {' or '.join(ROUTE_SETS)}")
+    routes = paper_routes(scene) if route_set == "paper" else list(env.scene(scene).nav_routes)
     if not routes:
-        raise FpreproError(f"scene {scene} declares no navigation routes (nav_routes in scenes.toml)")
+        where = "environment/nav_routes_paper.toml (tools/write_nav_routes.py --paper)" if route_set == "paper" \
+            else "nav_routes in scenes.toml"
+        raise FpreproError(f"scene {scene} declares no {route_set} navigation routes; add them to {where}")
     return routes[:PROFILE_ROUTES[profile]]
 
 
@@ -290,10 +349,10 @@ def table3_markdown(table: dict) -> str:
     cols = table["scenes"] + ["average"]
     head = "| method | " + " | ".join(f"{sc} SR | {sc} SPL | {sc} SPL_first" for sc in cols) + " |"
     lines = [head, "|---" * (3 * len(cols) + 1) + "|"]
-    for row in [r for r, *_ in TABLE3_ROWS if r in table["rows"]]:
+    for row, paper_row in [(r.label, r.paper) for r in TABLE3_ROWS if r.label in table["rows"]]:
         values, cells = table["rows"][row], []
         for sc in cols:
-            p = paper["rows"].get(row, {}).get(paper["scene_map"].get(sc, sc), {})
+            p = paper["rows"].get(paper_row, {}).get(paper["scene_map"].get(sc, sc), {})
             cells += [f"{values[sc][k]:.2f}" + (f" ± {values[sc][k + '_std']:.2f}" if table["seeds"] > 1 and
                                                  k + "_std" in values[sc] else "")
                       + (f" ({p[k]:.2f})" if k in p else "") for k in ("sr", "spl", "spl_first")]

@@ -34,7 +34,7 @@ import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.eval.localization import PROFILE_FRAMES, TABLE2_ROWS, SceneSetup, run_method, scene_route
-from fprepro.eval.navigation import PROFILE_SCENES, TABLE3_ROWS, RouteResult, run_episodes, scene_routes
+from fprepro.eval.navigation import PROFILE_SCENES, TABLE3_ROWS, RouteResult, run_episodes, scene_routes, table3_row
 from fprepro.eval.recording import record_route
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
 from fprepro.floorplan.sources import open_floorplan
@@ -221,11 +221,11 @@ def run_task(task: EpisodeTask, cache: SetupCache | None = None) -> tuple[list[d
             "seed_index": task.seed_index, "seed": task.seed, "param": task.param}
     if task.experiment != "table3":
         return [_tidy({**base, **_localization_row(task, cache)})], None
-    _, method, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
-    prepared = cache.prepared_floorplan(cache.env.scene(task.scene).source) if pose == "estimated" else None
-    results = run_episodes(task.scene, method, scene_routes(task.scene, task.profile, cache.env), task.seed,
-                           cache.env, pose=pose, interpreter=cache.interpreter, encoder=cache.encoder_override,
-                           prepared=prepared)
+    row = table3_row(task.row)
+    prepared = cache.prepared_floorplan(cache.env.scene(task.scene).source) if row.pose == "estimated" else None
+    results = run_episodes(task.scene, row.method, scene_routes(task.scene, task.profile, cache.env), task.seed,
+                           cache.env, pose=row.pose, interpreter=cache.interpreter, encoder=cache.encoder_override,
+                           prepared=prepared, preset=row.preset)
     return [_tidy({**base, "route": i, **r.summary()}) for i, r in enumerate(results)], results
 
 
@@ -288,7 +288,7 @@ SETUP_SECONDS_PER_FRAME = 0.025
 def expected_seconds(task: EpisodeTask, env: Environment) -> float:
     """A rough a-priori cost of ``task`` (see above), to run the longest tasks first."""
     if task.experiment == "table3":
-        _, _, pose = next(r for r in TABLE3_ROWS if r[0] == task.row)
+        pose = table3_row(task.row).pose
         metres = sum(float(np.hypot(g[0] - s[0], g[1] - s[1])) * env.scene(task.scene).true_meters_per_pixel
                      for s, g in scene_routes(task.scene, task.profile, env))
         return NAV_SETUP_S + metres * NAV_SECONDS_PER_M * (NAV_ESTIMATED_FACTOR if pose == "estimated" else 1.0)
@@ -525,10 +525,14 @@ def table3_from_rows(rows: list[dict]) -> dict:
     seed_ids = sorted({r["seed_index"] for r in rows if r["experiment"] == "table3"})
     keys = ("sr", "spl", "spl_first")
     table = {"profile": rows[0]["profile"], "seeds": len(seed_ids), "scenes": scenes,
-             "pose": {row: pose for row, _, pose in TABLE3_ROWS}, "rows": {},
-             "note": "pose source: ground-truth odometry, as in the paper (the robot is handed its true pose and "
-                     "scale), except 'Ours, estimated pose': noisy odometry and the robot's own localization and "
-                     "scale estimate (beyond the paper)"}
+             "pose": {r.label: r.pose for r in TABLE3_ROWS}, "preset": {r.label: r.preset for r in TABLE3_ROWS},
+             "rows": {},
+             "note": "routes drawn the paper's way (reachable goals, geodesic 5-12 m; environment/nav_routes_paper.toml); "
+                     "rows '(paper)': the paper's planners (straight edges of H, none of the kit's extensions), the "
+                     "others the kit's (GVD polylines, blocked-edge pruning, hysteresis, stall recovery, stop "
+                     "distance); pose source: ground-truth odometry, as in the paper (the robot is handed its true "
+                     "pose and scale), except 'Ours, estimated pose': noisy odometry and the robot's own "
+                     "localization and scale estimate (beyond the paper)"}
     for row in [r[0] for r in TABLE3_ROWS if (r[0], scenes[0]) in cells]:
         r, per_seed = {}, {}
         for sc in scenes:

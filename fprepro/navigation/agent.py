@@ -14,13 +14,31 @@ Frames: MPPI runs in the odometry frame (metres); global plans are made in the f
 the SLAM grid in the odometry frame) and moved with the similarity
 :func:`fprepro.geometry.odometry_to_floorplan` built from the pose source's pose and scale.  A global
 replan happens every ``replan_period`` seconds and, for the graph methods, as soon as the next node of
-the path becomes a floorplan node.  Every method shares one recovery (as nav2's behaviour tree backs up):
-when the robot has driven less than 0.15 m in 4 s it backs up for 1.5 s and replans.  The pose source (truth handed over by the evaluator, or the robot's own
+the path becomes a floorplan node.  The pose source (truth handed over by the evaluator, or the robot's own
 localization) is the caller's; the agent never reads ground truth itself.
+
+The paper's planner and the kit's extensions of it (:class:`PlannerOptions`, one named switch each;
+presets :data:`PLANNER_PRESETS` ``paper`` and ``kit``):
+
+- ``follow_gvd_polylines`` -- a graph path follows each floorplan edge's GVD polyline (kit); off, the
+  edges of ``H`` are straight segments between nodes, as the paper's A* path is (III-E);
+- ``prune_blocked_edges`` -- edges of ``H`` the egocentric map shows blocked are dropped or charged
+  (kit, :meth:`HierarchicalGraph.remove_blocked_edges`); off, the paper's ``H`` (occupied nodes removed only);
+- ``hysteresis`` -- a new graph path replaces the current one only when ``SWITCH_GAIN`` cheaper (kit);
+- ``stall_recovery`` -- when the robot has driven less than 0.15 m in 4 s it backs up for 1.5 s, marks
+  the graph edge it was on ``blocked`` and replans (kit, like nav2's behaviour tree; every method);
+- ``stop_distance`` -- the robot stops at ``stop_distance`` from the goal by its own estimate (kit);
+  off, at ``goal_tolerance``, the success radius;
+- ``goal_component_start`` -- when A* from the nearest node finds nothing, start from the nearest node
+  connected to the goal (kit);
+- ``relaxed_inflation`` -- the SLAM grid is searched once more with half the inflation when the full
+  one finds no path (kit).
+
+The paper gives the baselines A* on their grid (inflated by the robot radius) and nothing else.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
@@ -36,6 +54,34 @@ from fprepro.perception.pipeline import PerceptionResult
 from fprepro.sensors import NavigationSpec, PointCloud
 
 METHODS = ("ours", "fp-nodes", "fp-grid", "slam")
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """The kit's extensions of the paper's global planner and agent (see the module docstring)."""
+
+    follow_gvd_polylines: bool = True
+    prune_blocked_edges: bool = True
+    hysteresis: bool = True
+    stall_recovery: bool = True
+    stop_distance: bool = True
+    goal_component_start: bool = True
+    relaxed_inflation: bool = True
+
+
+PLANNER_PRESETS = {"paper": PlannerOptions(False, False, False, False, False, False, False),
+                   "kit": PlannerOptions()}
+
+
+def planner_options(preset: str, nav: NavigationSpec | None = None) -> PlannerOptions:
+    """The options of preset ``paper`` or ``kit`` (kit: ``prune_blocked_edges`` as ``nav`` sets it,
+    ``environment/robot.toml [navigation]``)."""
+    if preset not in PLANNER_PRESETS:
+        raise FpreproError(f"unknown planner preset {preset!r}; use {' or '.join(PLANNER_PRESETS)}")
+    options = PLANNER_PRESETS[preset]
+    if preset == "kit" and nav is not None:
+        options = replace(options, prune_blocked_edges=nav.prune_blocked_edges)
+    return options
 SLAM_CELL_M = 0.1            # the SLAM baseline's grid cell (m), the egocentric map's
 SLAM_EXTENT_M = 80.0         # its side (m), centred on the first pose: any of the kit's buildings fits
 SWITCH_GAIN = 0.2             # a new graph path replaces the current one only if it is 20 % cheaper
@@ -50,13 +96,14 @@ def _clear(a: np.ndarray, b: np.ndarray, field: ObstacleField, radius: float, st
     return bool(field.distance(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)).min() >= radius)
 
 
-def _along_edges(g: nx.Graph, nodes: list) -> tuple[np.ndarray, list]:
-    """The points (px) of a node path, following each floorplan edge's GVD polyline (the FTG's edges are
-    GVD curves, the line of greatest clearance; their chords cut corners), with the layer of each point
-    (None for the points inside a polyline: they are not nodes)."""
+def _along_edges(g: nx.Graph, nodes: list, follow_polylines: bool = True) -> tuple[np.ndarray, list]:
+    """The points (px) of a node path with the layer of each point (None for the points inside a polyline:
+    they are not nodes).  With ``follow_polylines`` (kit) the path follows each floorplan edge's GVD
+    polyline (the FTG's edges are GVD curves, the line of greatest clearance; their chords cut corners);
+    without (the paper), it is the nodes joined by straight segments."""
     pts, layers = [_node_xy(g, nodes[0])], [g.nodes[nodes[0]]["layer"]]
     for u, v in zip(nodes[:-1], nodes[1:]):
-        line = g.edges[u, v].get("polyline")
+        line = g.edges[u, v].get("polyline") if follow_polylines else None
         if line is not None and len(line) > 2:
             line = np.asarray(line, float)
             if np.hypot(*(line[0] - _node_xy(g, u))) > np.hypot(*(line[-1] - _node_xy(g, u))):
@@ -84,6 +131,7 @@ class NavigationAgent:
     robot_radius_m: float
     band: tuple[float, float]                      # the robot's height band (m above the floor), for SLAM
     mppi: Mppi = field(default_factory=Mppi)
+    options: PlannerOptions = field(default_factory=PlannerOptions)
     graph: HierarchicalGraph = field(init=False)
     slam: OccupancyGrid2D | None = field(init=False, default=None)
     path_odom: np.ndarray | None = field(init=False, default=None)
@@ -106,12 +154,13 @@ class NavigationAgent:
 
     @classmethod
     def for_environment(cls, method: str, ftg: nx.Graph, floorplan_free: np.ndarray, env, seed: int = 0,
-                        mppi: MppiConfig | None = None) -> "NavigationAgent":
-        """From anything with ``navigation`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`)."""
+                        mppi: MppiConfig | None = None, preset: str = "kit") -> "NavigationAgent":
+        """From anything with ``navigation`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`),
+        with the planner preset ``preset`` (``paper`` or ``kit``, :func:`planner_options`)."""
         r = env.robot
         config = mppi or env.mppi
         return cls(method, ftg, floorplan_free, env.navigation, r.radius, (r.floor_clearance, r.height),
-                   Mppi(config, np.random.default_rng([seed, 23])))
+                   Mppi(config, np.random.default_rng([seed, 23])), planner_options(preset, env.navigation))
 
     # -- global planning
     def _graph_planner(self) -> WeightedGraphPlanner:
@@ -129,15 +178,17 @@ class NavigationAgent:
         planner = self._graph_planner()
         g = planner.graph
         here = np.array([pose_px.x, pose_px.y])
-        nodes = planner.node_path(here, goal_px) or planner.node_path(here, goal_px, within_goal_component=True)
+        nodes = planner.node_path(here, goal_px)
+        if nodes is None and self.options.goal_component_start:
+            nodes = planner.node_path(here, goal_px, within_goal_component=True)
         if nodes is None:
             return None, []
-        if self._node_ids:
+        if self._node_ids and self.options.hysteresis:
             rest = self._node_ids[self._node_index(here, g):]
             if planner.path_cost(here, rest) <= planner.path_cost(here, nodes) / (1.0 - SWITCH_GAIN):
                 nodes = rest
         self._node_ids = list(nodes)
-        xy, layers = _along_edges(g, nodes)
+        xy, layers = _along_edges(g, nodes, self.options.follow_gvd_polylines)
         return np.vstack([xy, goal_px[None]]), layers
 
     def _block_current_edge(self, here: np.ndarray) -> None:
@@ -170,7 +221,8 @@ class NavigationAgent:
         """A* on the SLAM grid inflated by the robot radius; if that finds nothing (the robot squeezed
         through a gap the cell-rounded inflation closes behind it), once more with half the inflation."""
         start = np.array([odom.x, odom.y])
-        for radius in (self.robot_radius_m, 0.5 * self.robot_radius_m):
+        radii = (self.robot_radius_m, 0.5 * self.robot_radius_m) if self.options.relaxed_inflation else (self.robot_radius_m,)
+        for radius in radii:
             try:
                 path = self.slam.planner(radius / self.slam.cell).plan(start, goal_odom)
             except FpreproError:
@@ -242,7 +294,7 @@ class NavigationAgent:
     def update_maps(self, result: PerceptionResult, cloud: PointCloud, to_fp: Similarity2D) -> None:
         """Grow ``H`` (ours) or the SLAM grid (slam) with this frame's perception."""
         if self.method == "ours" and result.waypoints is not None and len(result.waypoints):
-            clearance = self.robot_radius_m if self.nav.prune_blocked_edges else 0.0
+            clearance = self.robot_radius_m if self.options.prune_blocked_edges else 0.0
             self.graph.augment(result.waypoints.graph, to_fp, self.nav.d_min, result.flat, clearance)
         if self.method == "slam":
             odom = result.odom
@@ -263,12 +315,13 @@ class NavigationAgent:
         odom = result.odom
         to_fp = odometry_to_floorplan(odom, pose_px, pixels_per_meter)
         goal_odom = to_fp.inverse().apply(np.asarray(goal_px, float)[None])[0]
-        if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < self.nav.stop_distance:
+        stop = self.nav.stop_distance if self.options.stop_distance else self.nav.goal_tolerance
+        if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < stop:
             return 0.0, 0.0, True
         self.update_maps(result, cloud, to_fp)
         if t < self._recover_until:
             return RECOVERY_V, 0.0, False
-        if self._stalled(t, odom):                     # pressed against something MPPI does not see a way past
+        if self.options.stall_recovery and self._stalled(t, odom):    # pressed against something MPPI sees no way past
             self.recoveries += 1
             self._block_current_edge(np.array([pose_px.x, pose_px.y]))
             self._recover_until, self._track, self.path_odom = t + RECOVERY_S, [], None
