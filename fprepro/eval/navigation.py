@@ -96,6 +96,12 @@ def _visible(a: np.ndarray, b: np.ndarray, free: np.ndarray) -> bool:
     return bool(free[p[:, 1].astype(int), p[:, 0].astype(int)].all())
 
 
+def blocked_segments(path_px: np.ndarray, free: np.ndarray) -> list[int]:
+    """The indices ``i`` of the segments ``path_px[i] -> path_px[i + 1]`` (pixels) that leave ``free``
+    (evaluator side: e.g. a straight edge of the paper's F Node Only through a wall corner)."""
+    return [i for i in range(len(path_px) - 1) if not _visible(path_px[i], path_px[i + 1], free)]
+
+
 def string_pulled(path: np.ndarray, free: np.ndarray) -> np.ndarray:
     """An 8-connected grid path shortened by line of sight (each point joined to the farthest point it
     sees), so its length approaches the continuous geodesic instead of overestimating it by up to 8 %."""
@@ -282,7 +288,8 @@ def user_scene(floorplan: str, meters_per_pixel: float, seed: int, n: int, env: 
 
 class Table3Row(NamedTuple):
     """A row of Table III: its label, the agent's method, the pose source, the planner preset
-    (:data:`fprepro.navigation.agent.PLANNER_PRESETS`) and the paper's row it is compared with."""
+    (:data:`fprepro.navigation.agent.PLANNER_PRESETS`) and the paper's row it is compared with ("": none,
+    a row beyond the paper)."""
 
     label: str
     method: str
@@ -301,7 +308,7 @@ TABLE3_ROWS = (Table3Row("SLAM (paper)", "slam", "truth", "paper", "SLAM"),
                Table3Row("Floorplan Grid", "fp-grid", "truth", "kit", "Floorplan Grid"),
                Table3Row("F Node Only", "fp-nodes", "truth", "kit", "F Node Only"),
                Table3Row("Ours (F + W Node)", "ours", "truth", "kit", "Ours (F + W Node)"),
-               Table3Row("Ours, estimated pose", "ours", "estimated", "kit", "Ours (F + W Node)"))
+               Table3Row("Ours, estimated pose", "ours", "estimated", "kit", ""))
 
 
 def table3_row(label: str) -> Table3Row:

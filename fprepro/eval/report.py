@@ -26,7 +26,8 @@ def _paper_row(table: str, row: str) -> str | None:
         # the localization harness pulls in torch and pybullet: loaded only when Table II is shown
         from fprepro.eval.localization import TABLE2_ROWS
         return {r[0]: r[4] for r in TABLE2_ROWS}.get(row, row)
-    return row
+    from fprepro.eval.navigation import TABLE3_ROWS   # pybullet: only when shown
+    return {r.label: r.paper for r in TABLE3_ROWS}.get(row, row)
 
 
 def _row_order(table: str, rows: dict) -> list[str]:

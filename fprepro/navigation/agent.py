@@ -96,7 +96,7 @@ def _clear(a: np.ndarray, b: np.ndarray, field: ObstacleField, radius: float, st
     return bool(field.distance(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)).min() >= radius)
 
 
-def _along_edges(g: nx.Graph, nodes: list, follow_polylines: bool = True) -> tuple[np.ndarray, list]:
+def along_edges(g: nx.Graph, nodes: list, follow_polylines: bool = True) -> tuple[np.ndarray, list]:
     """The points (px) of a node path with the layer of each point (None for the points inside a polyline:
     they are not nodes).  With ``follow_polylines`` (kit) the path follows each floorplan edge's GVD
     polyline (the FTG's edges are GVD curves, the line of greatest clearance; their chords cut corners);
@@ -188,7 +188,7 @@ class NavigationAgent:
             if planner.path_cost(here, rest) <= planner.path_cost(here, nodes) / (1.0 - SWITCH_GAIN):
                 nodes = rest
         self._node_ids = list(nodes)
-        xy, layers = _along_edges(g, nodes, self.options.follow_gvd_polylines)
+        xy, layers = along_edges(g, nodes, self.options.follow_gvd_polylines)
         return np.vstack([xy, goal_px[None]]), layers
 
     def _block_current_edge(self, here: np.ndarray) -> None:
