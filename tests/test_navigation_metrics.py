@@ -65,12 +65,16 @@ def test_the_path_for_mppi_starts_ahead_of_the_robot_not_at_a_node_behind_it():
     xy = np.array([12.93, 5.30])
     out = agent.path_ahead(xy, ObstacleField.empty())
     np.testing.assert_allclose(out, [xy, [11.54, 5.10], [10.65, 5.25]])
-    # a wall between the robot and the point ahead: the path keeps the segment's start
+    # a wall between the robot and the point ahead: the path goes on from the robot's foot point on the
+    # segment, never back to the segment's start behind the robot
     occ = np.zeros((40, 40), bool)
     occ[:, 24] = True                                   # x in [12.2, 12.3) on 0.05 m cells from (11.0, 4.5)
     field = ObstacleField(occ, (11.0, 4.5), 0.05)
     out = agent.path_ahead(xy, field)
-    np.testing.assert_allclose(out[1], [13.46, 5.36])
+    a, b = np.array([13.46, 5.36]), np.array([11.54, 5.10])
+    assert np.cross(b - a, out[1] - a) == pytest.approx(0.0, abs=1e-9)          # on the segment
+    assert np.hypot(*(out[1] - xy)) < np.hypot(*(a - xy)) and out[1][0] < xy[0] + 0.01   # ahead of its start
+    np.testing.assert_allclose(out[2:], [[11.54, 5.10], [10.65, 5.25]])
 
 
 def test_an_agent_without_a_scale_estimate_turns_on_the_spot():

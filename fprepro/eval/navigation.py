@@ -11,6 +11,12 @@ as such in Table III).  Pose source ``estimated`` -- beyond the paper, the whole
 odometry, and the pose and scale of the robot's own localizer (III-C, :class:`ScalelessLocalizer`); the
 evaluator gives it only each route's start pose in floorplan pixels (the task's), never the scale.
 
+Routes (:func:`scene_routes`): set ``paper`` (the default) is drawn the paper's way (IV-C: 8 chained routes
+between FTG nodes the robot reaches, geodesic 5-12 m, seeded; ``environment/nav_routes_paper.toml`` from
+``tools/write_nav_routes.py --paper``); set ``kit`` (``nav_routes`` in scenes.toml) keeps only routes drivable
+with 0.15 m to spare at most 1.15x the geodesic.  Table III's rows (:data:`TABLE3_ROWS`) run every method
+with the planner preset ``paper`` (as the paper describes it) and ``kit`` (with the kit's extensions).
+
 Success: the robot stops within ``goal_tolerance`` (two robot radii) of the goal within a time budget of
 ``3 x`` the shortest path at ``v_max`` plus ``BUDGET_MARGIN_S``; a robot stuck against clutter fails by
 timeout.  ``SPL = 1/N sum S_i l_i / max(p_i, l_i)`` with ``l_i`` the geodesic shortest path on the true

@@ -343,13 +343,17 @@ class NavigationAgent:
         edge can put two nodes a few centimetres apart there); MPPI would first drive back to it.  The
         robot is projected on the path's first ``segments`` segments; the path continues from the end of
         the nearest segment when the straight line to that point is clear by the robot radius in the
-        egocentric map, else from its start."""
+        egocentric map, else from the robot's foot point on that segment (not from the segment's start:
+        a long edge whose end is hidden behind clutter would send the robot back to the node behind it,
+        and with every replan to the next node further back -- traced on hm3d_9 with the estimated pose)."""
         p = self.path_odom
         n = min(len(p) - 1, segments)
         if n < 1:
             return np.vstack([xy, p])
         a, ab = p[:n], p[1:n + 1] - p[:n]
         t = np.clip(np.einsum("ij,ij->i", xy - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
-        k = int(np.argmin(np.hypot(*(a + t[:, None] * ab - xy).T)))
-        start = k + 1 if _clear(xy, p[k + 1], field, self.robot_radius_m) else k
-        return np.vstack([xy, p[start:]])
+        foot = a + t[:, None] * ab
+        k = int(np.argmin(np.hypot(*(foot - xy).T)))
+        if _clear(xy, p[k + 1], field, self.robot_radius_m):
+            return np.vstack([xy, p[k + 1:]])
+        return np.vstack([xy, foot[k], p[k + 1:]])
