@@ -124,3 +124,16 @@ def test_the_paper_route_set_has_eight_chained_routes_per_evaluation_scene():
         routes = paper_routes(scene)
         assert len(routes) == 8 and all(a[1] == b[0] for a, b in zip(routes[:-1], routes[1:])), scene
         assert routes != list(env.scene(scene).nav_routes)
+
+
+def test_a_paper_row_of_table3_is_compared_with_the_papers_row_of_its_method():
+    from fprepro.eval.navigation import table3_markdown
+    from fprepro.eval.sweep import table3_from_rows
+    rows = [{"experiment": "table3", "profile": "quick", "scene": "hm3d_1", "row": label, "seed_index": 0,
+             "seed": 1, "route": i, "success": ok, "spl": 0.5 * ok, "path_m": 8.0, "shortest_m": 4.0, "time_s": 9.0}
+            for label in ("F Node Only (paper)", "Ours, estimated pose") for i, ok in enumerate((True, False))]
+    table = table3_from_rows(rows)
+    assert table["preset"]["F Node Only (paper)"] == "paper" and table["rows"]["F Node Only (paper)"]["hm3d_1"]["sr"] == 0.5
+    lines = {line.split(" | ")[0]: line for line in table3_markdown(table).splitlines() if line.startswith("| ")}
+    assert "| 0.50 (0.25) | 0.25 (0.22) | 0.50 (0.00)" in lines["| F Node Only (paper)"]   # the paper's scene 9
+    assert "(" not in lines["| Ours, estimated pose"]                                    # beyond the paper
