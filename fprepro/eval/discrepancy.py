@@ -12,8 +12,8 @@ Two axes, swept one at a time through a centre (a cross, not a grid; :func:`desi
 
 Rows: localization (:data:`LOCALIZATION_ROWS`, on the recording of each world: AMCL handed the mean scale,
 Li et al. with it, ours with the paper's and the kit's filter -- the names of Table II) and navigation
-(:data:`NAVIGATION_ROWS`: every Table III method with the ground-truth pose, taken from
-:data:`fprepro.eval.navigation.TABLE3_ROWS`, so methods added there join the sweep).  Each (scene, seed,
+(:data:`NAVIGATION_ROWS`, from :data:`fprepro.eval.navigation.TABLE3_ROWS` with the ground-truth pose: the
+four methods in the paper's setting -- the paper's planners -- and ours in the kit's).  Each (scene, seed,
 world) has its own seeded clutter and wall shifts (seeded by the episode's seed).  The quick profile is
 CI-sized: two values per axis, one scene, one seed, one short route per navigation episode.
 """
@@ -38,7 +38,8 @@ PROFILE_NAV_ROUTES = {"quick": 1, "full": 2}                   # routes per navi
 LOCALIZATION_ROWS = tuple((r[0], r[1], r[2], r[3]) for r in TABLE2_ROWS if r[0] in
                           ("AMCL (s=1.0)", "Ours (paper's filter)", "Ours (kit: outlier floor + sensor resetting)")) \
     + (("Li et al. (s=1.0)", "li", 1.0, None),)
-NAVIGATION_ROWS = tuple(r for r in TABLE3_ROWS if r[2] == "truth")     # (row, method, pose source)
+NAVIGATION_ROWS = tuple(r for r in TABLE3_ROWS
+                        if r.pose == "truth" and (r.preset == "paper" or r.label == "Ours (F + W Node)"))
 FAIL_ATE_M = 1.0        # a localization method has stopped working once its ATE exceeds this (an assumption)
 FAIL_SR = 0.5           # a navigation method has stopped working once its SR falls below this (an assumption)
 
