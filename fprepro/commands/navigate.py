@@ -20,6 +20,11 @@ def add_commands(sub) -> None:
                    help="truth: ground-truth odometry handed to the robot, as in the paper (default); "
                         "estimated: the robot's own localization and scale estimate (III-C)")
     p.add_argument("--routes", type=int, default=None, metavar="N", help="routes to run (default: the profile's)")
+    p.add_argument("--route-set", dest="route_set", choices=("paper", "kit"), default="paper",
+                   help="a scene's routes: drawn the paper's way (default, Table III's) or the kit's, drivable "
+                        "with 0.15 m to spare")
+    p.add_argument("--planner", choices=("kit", "paper"), default="kit",
+                   help="the planner's extensions: the kit's (default) or none, as the paper describes it")
     p.add_argument("--seed", type=int, default=0, metavar="K")
     p.add_argument("--profile", choices=("quick", "full"), default="quick")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -46,15 +51,15 @@ def run_navigate(args) -> int:
     n = args.routes or PROFILE_ROUTES[args.profile]
     if args.scene:
         env.scene(args.scene)
-        routes = list(env.scene(args.scene).nav_routes)[:n] if args.routes else scene_routes(args.scene, args.profile, env)
+        routes = scene_routes(args.scene, "full", env, args.route_set)[:n]
         scene = args.scene
     else:
         plan = open_floorplan(args.floorplan)
         scene, goals, env = plan_goals(args.floorplan, plan, interpret(plan).graph, check_scale(args.sim_scale),
                                        args.seed, n, env)
         routes = goals.routes
-    out = {"method": args.method, "pose": args.pose, **metrics(run_episodes(scene, args.method, routes, args.seed, env,
-                                                                         pose=args.pose))}
+    out = {"method": args.method, "pose": args.pose, "planner": args.planner,
+           **metrics(run_episodes(scene, args.method, routes, args.seed, env, pose=args.pose, preset=args.planner))}
     if args.json:
         print(json.dumps(out))
     else:
