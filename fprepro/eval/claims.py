@@ -21,6 +21,10 @@ OURS_KIT = "Ours (kit: outlier floor + sensor resetting)"
 OURS_PAPER = "Ours (paper's filter)"
 DIAGNOSTIC = "AMCL (s=1.0), clutter-free laser [diagnostic]"
 OURS_NAV, F_NODE, GRID, SLAM = "Ours (F + W Node)", "F Node Only", "Floorplan Grid", "SLAM"
+PAPER = " (paper)"
+# Table III's two planner families: the paper's planners as the paper describes them, and the kit's
+NAV_FAMILIES = {"the paper's planners": (SLAM + PAPER, GRID + PAPER, F_NODE + PAPER, "Ours" + PAPER),
+                "the kit's planners": (SLAM, GRID, F_NODE, OURS_NAV)}
 
 
 @dataclass(frozen=True)
@@ -116,21 +120,30 @@ def table2_claims(t2: dict, discrepancy: dict | None = None) -> list[Claim]:
 
 
 def table3_claims(t3: dict) -> list[Claim]:
+    """Table III's claims, once per planner family (:data:`NAV_FAMILIES`); the paper's family is the one the
+    paper describes, so only its claims can be asserted."""
     sr, spl, first = _cells(t3, "sr"), _cells(t3, "spl"), _cells(t3, "spl_first")
-    paper_rows = (SLAM, GRID, F_NODE, OURS_NAV)
+    out = []
+    for family, rows in NAV_FAMILIES.items():
+        if not all(r in sr for r in rows):
+            continue
+        slam, _, fnode, ours = rows
+        paper = family == "the paper's planners"
 
-    def listed(cells: dict) -> str:
-        return ", ".join(f"{r} {cells[r]}" for r in paper_rows)
+        def listed(cells: dict) -> str:
+            return ", ".join(f"{r} {cells[r]}" for r in rows)
 
-    return [
-        Claim("III", "ours (F + W Node) reaches every goal: SR 1.00", "holds" if sr[OURS_NAV].mean == 1.0 else "fails",
-              f"SR {sr[OURS_NAV]}", True),
-        Claim("III", "F Node Only has the lowest SR", best_of(F_NODE, {r: sr[r] for r in paper_rows}, True), listed(sr), False),
-        Claim("III", "ours has the highest SPL", best_of(OURS_NAV, {r: spl[r] for r in paper_rows}, False), listed(spl),
-              False),
-        Claim("III", "SLAM's first route is less efficient than ours (SPL_first)", ordering(first[OURS_NAV], first[SLAM], False),
-              f"SLAM {first[SLAM]}, ours {first[OURS_NAV]}", False),
-    ]
+        out += [
+            Claim("III", f"ours reaches every goal: SR 1.00 ({family})", "holds" if sr[ours].mean == 1.0 else "fails",
+                  f"{ours}: SR {sr[ours]}", paper),
+            Claim("III", f"F Node Only has the lowest SR ({family})", best_of(fnode, {r: sr[r] for r in rows}, True),
+                  listed(sr), False),
+            Claim("III", f"ours has the highest SPL ({family})", best_of(ours, {r: spl[r] for r in rows}, False),
+                  listed(spl), False),
+            Claim("III", f"SLAM's first route is less efficient than ours, SPL_first ({family})",
+                  ordering(first[ours], first[slam], False), f"{slam} {first[slam]}, {ours} {first[ours]}", False),
+        ]
+    return out
 
 
 def _verdicts(claims: list[Claim]) -> str:
@@ -156,11 +169,12 @@ def discussion(t2: dict, t3: dict, paper2: dict, paper3: dict) -> str:
         f"{a[AMCL['1.0']] / a[DIAGNOSTIC]:.1f} times lower than with the raw slice: the furniture the floorplan "
         "does not show costs AMCL most of its accuracy in the kit's cluttered worlds.",
         f"**Table III** ({t3['profile']} profile, {t3['seeds']} seed(s), scenes {', '.join(t3['scenes'])}). "
-        f"Ours reaches {sr[OURS_NAV]:.0%} of the goals with SPL {spl[OURS_NAV]:.2f} (paper: "
-        f"{p3[OURS_NAV]['sr']:.2f} / {p3[OURS_NAV]['spl']:.2f}); F Node Only {sr[F_NODE]:.0%} with SPL "
-        f"{spl[F_NODE]:.2f} (paper: {p3[F_NODE]['sr']:.2f} / {p3[F_NODE]['spl']:.2f}); the grid baselines "
-        f"{sr[SLAM]:.0%} (SLAM) and {sr[GRID]:.0%} (Floorplan Grid). With its own localization instead of the "
-        f"true pose, ours reaches {sr['Ours, estimated pose']:.0%}.",
+        + " ".join(f"With {family}, ours reaches {sr[rows[3]]:.0%} of the goals with SPL {spl[rows[3]]:.2f} (paper: "
+                 f"{p3[OURS_NAV]['sr']:.2f} / {p3[OURS_NAV]['spl']:.2f}), F Node Only {sr[rows[2]]:.0%} with SPL "
+                 f"{spl[rows[2]]:.2f} (paper: {p3[F_NODE]['sr']:.2f} / {p3[F_NODE]['spl']:.2f}), the grid baselines "
+                 f"{sr[rows[0]]:.0%} (SLAM) and {sr[rows[1]]:.0%} (Floorplan Grid)."
+                 for family, rows in NAV_FAMILIES.items() if all(r in sr for r in rows))
+        + f" With its own localization instead of the true pose, the kit's ours reaches {sr['Ours, estimated pose']:.0%}.",
         "The paper's claims, checked on these tables:\n\n" + _verdicts(table2_claims(t2) + table3_claims(t3)),
     ]
     return "\n\n".join(parts)
