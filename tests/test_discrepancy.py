@@ -23,7 +23,9 @@ def test_tasks_cover_every_row_world_and_seed():
     rows = [r[0] for r in dq.LOCALIZATION_ROWS + dq.NAVIGATION_ROWS]
     assert len(tasks) == 3 * len(env.evaluation_scenes) * len(dq.design_points("full")) * len(rows)
     assert len({t.label() for t in tasks}) == len(tasks)
-    assert [r for r in dq.NAVIGATION_ROWS] == [r for r in TABLE3_ROWS if r[2] == "truth"]
+    # the four methods in the paper's setting and the kit's ours, all with the true pose
+    assert [r.label for r in dq.NAVIGATION_ROWS] == [r.label for r in TABLE3_ROWS if r.pose == "truth" and
+                                                      r.preset == "paper"] + ["Ours (F + W Node)"]
     assert {t.row for t in tasks if t.navigation} == {r[0] for r in dq.NAVIGATION_ROWS}
     assert "AMCL (s=1.0)" in rows and "Ours (paper's filter)" in rows and "Li et al. (s=1.0)" in rows
     quick = sweep.make_tasks("discrepancy", "quick")
@@ -57,16 +59,16 @@ def test_table_and_answers_from_known_rows():
             rows += [_row(amcl, c, a, i, ate_m=ate_amcl), _row(ours, c, a, i, ate_m=ate_ours)]
         for c, a, ok in ((0.0, 0.0, (True, True)), (0.1, 0.0, (True, False)), (0.0, 0.05, (True, True)),
                          (0.0, 0.10, (False, False))):
-            rows += [_row("SLAM", c, a, i, route=k, success=s, spl=0.8 * s) for k, s in enumerate(ok)]
+            rows += [_row("SLAM (paper)", c, a, i, route=k, success=s, spl=0.8 * s) for k, s in enumerate(ok)]
     t = dq.discrepancy_from_rows(rows)
     cl = {p["value"]: p for p in t["localization"][amcl]["clutter"]}
     assert cl[0.1]["ate_m"] == pytest.approx(1.3) and cl[0.1]["ate_std"] == pytest.approx(0.5)
     assert [p["value"] for p in t["localization"][ours]["asbuilt"]] == [0.0, 0.05, 0.10]
-    slam = {p["value"]: p for p in t["navigation"]["SLAM"]["clutter"]}
+    slam = {p["value"]: p for p in t["navigation"]["SLAM (paper)"]["clutter"]}
     assert slam[0.1]["sr"] == 0.5 and slam[0.1]["spl"] == pytest.approx(0.4) and slam[0.0]["sr_std"] == 0
     stop = dq.stops_working(t)
     assert stop[amcl] == {"clutter": 0.1, "asbuilt": None} and stop[ours] == {"clutter": None, "asbuilt": 0.1}
-    assert stop["SLAM"] == {"clutter": None, "asbuilt": 0.1}
+    assert stop["SLAM (paper)"] == {"clutter": None, "asbuilt": 0.1}
     best = dq.best_localization_row(t)
     assert best["asbuilt"][0.05][0] == amcl and best["clutter"][0.1][0] == ours
     tol = dq.similarity_tolerance(t, ours)
