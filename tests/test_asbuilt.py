@@ -1,5 +1,6 @@
 """Known-answer tests of the as-built world (``shared/DESIGN.md`` "The drawing is not the building"):
 the drawing -> world map, the perturbed building, and the evaluator's truth in the drawing's pixels."""
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -136,11 +137,13 @@ def test_catalogue_refuses_a_bad_as_built_error(tmp_path):
     from fprepro.paths import ENVIRONMENT
     (tmp_path / "robot.toml").write_text((ENVIRONMENT / "robot.toml").read_text())
     text = (ENVIRONMENT / "scenes.toml").read_text()
-    assert "aspect_error = 0.02" in text
-    (tmp_path / "scenes.toml").write_text(text.replace("aspect_error = 0.02", "aspect_error = 0.9"))
+    default = re.search(r"^aspect_error = [0-9.]+", text, re.M)
+    assert default, "scenes.toml [asbuilt] declares aspect_error"
+    (tmp_path / "scenes.toml").write_text(text.replace(default.group(0), "aspect_error = 0.9"))
     with pytest.raises(FpreproError, match="aspect_error"):
         load_environment(tmp_path)
-    env = load_environment()
+    (tmp_path / "scenes.toml").write_text(text.replace(default.group(0), "aspect_error = 0.02"))
+    env = load_environment(tmp_path)
     assert all(not sc.asbuilt.exact for sc in env.scenes.values())
     assert env.scene("hm3d_1").asbuilt.seed == env.scene("hm3d_1").clutter.seed
 
