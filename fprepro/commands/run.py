@@ -102,7 +102,7 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     fig.savefig(folder / "ftg.png", dpi=90)
     plt.close(fig)
     encoder = load_encoder()
-    ep = localized_route(floorplan, scale, seed, PROFILE_FRAMES["quick"], encoder, env)
+    ep = localized_route(floorplan, scale, seed, PROFILE_FRAMES["quick"], encoder, env)["tracking"]
     loc = ep.summary()
     lf.draw_trajectories(plan.free, {"ours": ep}, "route driven and localized").savefig(folder / "localization.png", dpi=90)
     lf.draw_scale_tracks({"ours": ep}).savefig(folder / "scale.png", dpi=90)

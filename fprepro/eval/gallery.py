@@ -94,21 +94,22 @@ def gallery_plans(profile: str = "quick", names=None, folder: Path | None = None
     return plans if profile == "full" else [plans[0], plans[len(SHEET_SEEDS)]]
 
 
-def ftg_counts(source: str) -> dict:
-    """FTG nodes and connected components of the plan as it is and after the clean-up (III-A)."""
-    out = {}
-    for key, src in (("raw", RAW + source if Path(source).exists() else source), ("clean", source)):
-        graph = interpret(open_floorplan(src)).graph
-        out[f"ftg_nodes_{key}"] = graph.number_of_nodes()
-        out[f"ftg_components_{key}"] = nx.number_connected_components(graph)
-    return out
+def ftg_counts(source: str, clean_graph: nx.Graph | None = None) -> dict:
+    """FTG nodes and connected components of the plan as it is and after the clean-up (III-A); the clean-up
+    applies to image files only, so a shipped map's two are one.  ``clean_graph``: the cleaned plan's FTG,
+    when the caller has it."""
+    clean = clean_graph if clean_graph is not None else interpret(open_floorplan(source)).graph
+    raw = interpret(open_floorplan(RAW + source)).graph if Path(source).exists() else clean
+    return {f"ftg_{what}_{key}": count for key, graph in (("raw", raw), ("clean", clean))
+            for what, count in (("nodes", graph.number_of_nodes()),
+                                ("components", nx.number_connected_components(graph)))}
 
 
 def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> dict:
     # the localization harness pulls in torch and pybullet: loaded only when a row is measured
     from fprepro.eval.user_plan import localized_route
-    tracked, found = (localized_route(plan.source, plan.meters_per_pixel, seed, frames, encoder, env, start).summary()
-                      for start in ("tracking", "global"))
+    runs = localized_route(plan.source, plan.meters_per_pixel, seed, frames, encoder, env, ("tracking", "global"))
+    tracked, found = runs["tracking"].summary(), runs["global"].summary()
     scale = tracked["scale_estimate"]
     return {"ate_m": tracked["ate_m"], "rpe_m": tracked["rpe_m"], "route_m": tracked["route_m"],
             "scale_error_pct": None if scale is None else round(100 * (scale / plan.meters_per_pixel - 1), 2),
@@ -138,9 +139,9 @@ def plan_row(plan: GalleryPlan, profile: str = "quick", seed: int = 0) -> dict:
     t0 = time.perf_counter()
     env, encoder = load_environment(), load_encoder()
     fp = open_floorplan(plan.source)
-    row = {**asdict(plan), "size_m": [round(s * plan.meters_per_pixel, 1) for s in fp.free.shape[::-1]],
-           **ftg_counts(plan.source)}
     graph = interpret(fp).graph
+    row = {**asdict(plan), "size_m": [round(s * plan.meters_per_pixel, 1) for s in fp.free.shape[::-1]],
+           **ftg_counts(plan.source, graph)}
     row["retrieval_top10"] = round(evaluate_retrieval(fp.free, graph.copy(), encoder, seed=seed)["top10"], 3)
     row.update(_localization(plan, seed, PROFILE_FRAMES[profile], encoder, env))
     row.update(_navigation(plan, fp, graph, seed, PROFILE_GOALS[profile], encoder, env))

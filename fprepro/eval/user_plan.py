@@ -129,8 +129,9 @@ def _routes_or_none(make, k: int) -> list | None:
 
 
 def localized_route(floorplan: str, scale: float, seed: int, frames: int, encoder, env: Environment,
-                    start: str = "tracking") -> Episode:
+                    starts: tuple[str, ...] = ("tracking",)) -> dict[str, Episode]:
     """Ours on a seeded route through six far-apart reachable FTG nodes of the plan (``frames`` LiDAR frames),
-    from the noisy true start (``tracking``) or from none (``global``)."""
+    once per start in ``starts``: from the noisy true start (``tracking``) or from none (``global``); every
+    start replays the same recording and per-frame fits."""
     setup = setup_scene(user_route_spec(floorplan, scale, seed, frames, env), encoder)
-    return replay_ours(setup, encoder, seed, start=start)
+    return {start: replay_ours(setup, encoder, seed, start=start) for start in starts}
