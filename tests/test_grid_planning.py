@@ -1,4 +1,5 @@
-"""Grid planning for the SLAM and Floorplan Grid baselines (paper IV-C), against known answers."""
+"""Grid planning for the SLAM and Floorplan Grid baselines (paper IV-C), against known answers; the kit's
+local detour on the egocentric map."""
 from __future__ import annotations
 
 import time
@@ -10,7 +11,8 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from fprepro.errors import FpreproError
-from fprepro.navigation.grid import GridPlanner, OccupancyGrid2D, grid_astar, inflate, path_length
+from fprepro.navigation.grid import GridPlanner, OccupancyGrid2D, grid_astar, inflate, local_detour, path_length
+from fprepro.navigation.mppi import ObstacleField
 
 SQRT2 = np.sqrt(2.0)
 EIGHT_MOVES = {(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)} - {(0, 0)}
@@ -208,3 +210,42 @@ def test_grid_planner_snaps_a_start_inside_the_margin_to_the_nearest_free_cell()
     wide = ~inflate(occ, 5)                           # columns 0..5 blocked: no free cell within 3 of col 1
     with pytest.raises(FpreproError, match="no free cell lies within 3 cells"):
         GridPlanner(wide, (0.0, 0.0), 1.0).plan(np.array([1.5, 5.5]), np.array([10.5, 5.5]))
+
+
+# ------------------------------------------------------------------ the kit's local detour (PlannerOptions.local_detour)
+
+def _corridor(gap_m: float) -> tuple[ObstacleField, np.ndarray]:
+    """A 3 m wide corridor along x (0.1 m cells, walls at y = 0 and y = 3 m) with a cabinet across it from the
+    lower wall at x = 4.0-4.5 m, leaving ``gap_m`` free below the upper wall; every cell seen free but the
+    cabinet's back (x > 4.1 m: in its shadow)."""
+    occ = np.zeros((31, 90), bool)
+    occ[0, :] = occ[30, :] = True
+    top = 30 - int(round(gap_m / 0.1))
+    occ[:top, 40:45] = True
+    seen = ~occ
+    seen[1:top, 41:50] = False
+    return ObstacleField(occ, (0.0, 0.0), 0.1), seen
+
+
+def _clearance_along(field: ObstacleField, path: np.ndarray) -> float:
+    dense = np.concatenate([a + np.linspace(0, 1, 20)[:, None] * (b - a) for a, b in zip(path[:-1], path[1:])])
+    return float(field.distance(dense).min())
+
+
+def test_a_path_through_a_cabinet_gets_a_detour_through_the_gap_and_rejoins_it():
+    field, seen = _corridor(gap_m=0.8)
+    path = np.array([[2.0, 1.0], [8.0, 1.0]])              # the floorplan edge, straight through the cabinet
+    way = local_detour(path, field, seen, 0.2)
+    assert way is not None
+    assert _clearance_along(field, path) == 0.0 and _clearance_along(field, way) >= 0.2 - 1e-9
+    assert way[:, 1].max() > 2.3                         # through the gap by the upper wall
+    np.testing.assert_allclose(way[0], path[0])
+    np.testing.assert_allclose(way[-1], path[-1])        # and on to the rest of the path
+
+
+def test_no_detour_where_the_path_is_clear_or_where_no_way_round_is_short_enough():
+    field, seen = _corridor(gap_m=0.8)
+    assert local_detour(np.array([[2.0, 2.5], [3.5, 2.5]]), field, seen, 0.2) is None      # clear ahead
+    assert local_detour(np.array([[2.0, 1.0], [8.0, 1.0]]), field, seen, 0.2, ahead_m=1.0) is None   # beyond the look
+    closed, seen_closed = _corridor(gap_m=0.3)           # narrower than the robot: no way round
+    assert local_detour(np.array([[2.0, 1.0], [8.0, 1.0]]), closed, seen_closed, 0.2) is None

@@ -32,7 +32,10 @@ presets :data:`PLANNER_PRESETS` ``paper`` and ``kit``):
 - ``goal_component_start`` -- when A* from the nearest node finds nothing, start from the nearest node
   connected to the goal (kit);
 - ``relaxed_inflation`` -- the SLAM grid is searched once more with half the inflation when the full
-  one finds no path (kit).
+  one finds no path (kit);
+- ``local_detour`` -- where the global path just ahead runs through something the egocentric map shows
+  (furniture across a floorplan edge), A* on that map finds the way round and MPPI follows it
+  (kit, :func:`fprepro.navigation.grid.local_detour`; every method).
 
 The paper gives the baselines A* on their grid (inflated by the robot radius) and nothing else.
 """
@@ -46,7 +49,7 @@ import numpy as np
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D, Similarity2D, odometry_to_floorplan
 from fprepro.graph.hierarchical import FLOORPLAN, HierarchicalGraph
-from fprepro.navigation.grid import GridPlanner, OccupancyGrid2D, inflate
+from fprepro.navigation.grid import GridPlanner, OccupancyGrid2D, inflate, local_detour
 from fprepro.navigation.mppi import Mppi, MppiConfig, ObstacleField
 from fprepro.navigation.planner import WeightedGraphPlanner
 from fprepro.perception.occupancy import to_odom
@@ -67,9 +70,10 @@ class PlannerOptions:
     stop_distance: bool = True
     goal_component_start: bool = True
     relaxed_inflation: bool = True
+    local_detour: bool = True
 
 
-PLANNER_PRESETS = {"paper": PlannerOptions(False, False, False, False, False, False, False),
+PLANNER_PRESETS = {"paper": PlannerOptions(*[False] * 8),
                    "kit": PlannerOptions()}
 
 
@@ -88,6 +92,7 @@ SWITCH_GAIN = 0.2             # a new graph path replaces the current one only i
 NO_PATH_TURN = 0.3            # rad/s: turning on the spot while there is no path (or no scale estimate yet)
 STALL_S, STALL_M = 4.0, 0.15  # stalled: less than STALL_M metres driven in the last STALL_S seconds
 RECOVERY_V, RECOVERY_S = -0.15, 1.5   # the recovery every method shares: back up this fast (m/s) this long (s), replan
+DETOUR_HOLD_S = 1.0           # a local detour is followed this long before the path ahead is checked again
 
 
 def _clear(a: np.ndarray, b: np.ndarray, field: ObstacleField, radius: float, step: float = 0.05) -> bool:
@@ -146,6 +151,7 @@ class NavigationAgent:
     _node_ids: list = field(init=False, default_factory=list, repr=False)  # the current graph path's node ids
     _fixed: WeightedGraphPlanner | GridPlanner | None = field(init=False, default=None, repr=False)
     _fixed_ppm: float | None = field(init=False, default=None, repr=False)    # the scale _fixed was made at
+    _detour: tuple | None = field(init=False, default=None, repr=False)       # (plans, t, path): the local detour held
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -288,6 +294,7 @@ class NavigationAgent:
         """Forget the path, the stall window and MPPI's nominal sequence (the maps persist)."""
         self.path_odom, self.path_nodes, self.last_plan_t = None, [], -np.inf
         self._track, self._recover_until, self._next_floorplan, self._node_ids = [], -np.inf, None, []
+        self._detour = None
         self.mppi.reset()
 
     # -- one frame
@@ -333,11 +340,26 @@ class NavigationAgent:
             return 0.0, NO_PATH_TURN, False            # no path: turn on the spot, look around, replan
         f = result.flat
         field = ObstacleField(f.occupied, f.origin, f.cell)
-        v, w = self.mppi.command(odom.as_array(), self.path_ahead(np.array([odom.x, odom.y]), field), field)
+        v, w = self.mppi.command(odom.as_array(), self._ahead(t, np.array([odom.x, odom.y]), field, f.free), field)
         return v, w, False
 
-    def path_ahead(self, xy: np.ndarray, field: ObstacleField, segments: int = 10) -> np.ndarray:
-        """The global path from the robot at ``xy`` (odometry metres) on, for MPPI.
+    def _ahead(self, t: float, xy: np.ndarray, field: ObstacleField, seen_free: np.ndarray) -> np.ndarray:
+        """The path MPPI follows: :meth:`path_ahead`, or with ``local_detour`` the way round what blocks it
+        (a detour, or the finding that there is none, is held ``DETOUR_HOLD_S`` or until the next global plan,
+        then the path ahead is checked again)."""
+        if not self.options.local_detour:
+            return self.path_ahead(xy, field)
+        held = self._detour
+        if held is not None and held[0] == self.plans and t - held[1] < DETOUR_HOLD_S:
+            return self.path_ahead(xy, field, held[2])           # held[2] None: the global path (none found)
+        ahead = self.path_ahead(xy, field)
+        way = local_detour(ahead, field, seen_free, self.robot_radius_m)
+        self._detour = (self.plans, t, way)
+        return ahead if way is None else way
+
+    def path_ahead(self, xy: np.ndarray, field: ObstacleField, path: np.ndarray | None = None,
+                   segments: int = 10) -> np.ndarray:
+        """The global path (or ``path``) from the robot at ``xy`` (odometry metres) on, for MPPI.
 
         A graph path starts at the node nearest the robot, which is often behind it (and an interlayer
         edge can put two nodes a few centimetres apart there); MPPI would first drive back to it.  The
@@ -346,7 +368,7 @@ class NavigationAgent:
         egocentric map, else from the robot's foot point on that segment (not from the segment's start:
         a long edge whose end is hidden behind clutter would send the robot back to the node behind it,
         and with every replan to the next node further back -- traced on hm3d_9 with the estimated pose)."""
-        p = self.path_odom
+        p = self.path_odom if path is None else path
         n = min(len(p) - 1, segments)
         if n < 1:
             return np.vstack([xy, p])

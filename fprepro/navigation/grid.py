@@ -27,6 +27,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from fprepro.errors import FpreproError
+from fprepro.navigation.mppi import OFF_GRID_DISTANCE, ObstacleField, densify
 from fprepro.perception.occupancy import clip_to_box
 
 SQRT2 = float(np.sqrt(2.0))
@@ -34,6 +35,9 @@ SQRT2 = float(np.sqrt(2.0))
 MOVES = np.array([(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)], np.int64)
 MOVE_COST = np.where(np.abs(MOVES).sum(axis=1) == 2, SQRT2, 1.0)
 SNAP_CELLS = 3
+DETOUR_AHEAD_M = 4.0          # local_detour: the stretch of the global path checked against the egocentric map
+DETOUR_MARGINS_M = (0.1, 0.0)  # ... and the clearance beyond the robot radius its detour keeps (first try, fallback)
+DETOUR_STRETCH, DETOUR_SLACK_M = 2.0, 2.0   # ... and the longest detour: this times the stretch it replaces, plus this
 
 
 def inflate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
@@ -183,6 +187,55 @@ def snap_to_free(free: np.ndarray, rc: tuple[int, int], name: str, max_cells: in
     if not d2.flat[k] <= max_cells ** 2:
         raise FpreproError(f"planner {name} cell {rc} is blocked and no free cell lies within {max_cells} cells")
     return int(rr.flat[k]), int(cc.flat[k])
+
+
+def local_detour(path: np.ndarray, field: ObstacleField, seen_free: np.ndarray, radius_m: float,
+                 ahead_m: float = DETOUR_AHEAD_M, margins_m: tuple[float, ...] = DETOUR_MARGINS_M) -> np.ndarray | None:
+    """A way round what blocks the global path just ahead (kit, beyond the paper; ``PlannerOptions.local_detour``).
+
+    ``path`` (metres, ``path[0]`` the robot) is checked over its first ``ahead_m`` against ``field`` (the
+    egocentric map's obstacle field).  Where it passes closer than
+    ``radius_m`` to an occupied cell -- a floorplan edge through furniture the plan does not draw -- 8-connected
+    A* over the cells the egocentric map has seen free (``seen_free``, the field's grid) that keep the radius
+    plus each margin in turn of clearance runs from the robot to the first point past the blockage that is
+    such a cell; the detour then joins the rest of the path.  Where the seen-free cells give none (the path
+    beyond lies in the obstacle's shadow), the same with unknown cells optimistic, as the grid baselines plan.
+    A detour longer than ``DETOUR_STRETCH`` times the path it replaces plus ``DETOUR_SLACK_M`` is refused:
+    with unknown cells optimistic the way round a sofa once ran out through a hole in the scan of a wall.
+    None: the path ahead is clear, or the map shows no short way round (MPPI follows the path as it is).
+    MPPI alone finds no gap beside an obstacle the path runs into: its path cost pulls it into the obstacle
+    and its obstacle cost holds it off (traced on the gallery's hm3d_8, a 0.76 m gap beside a cabinet)."""
+    pts, s = densify(path, field.cell)
+    clearance = field.distance(pts)
+    blocked = np.flatnonzero((s <= ahead_m) & (clearance < radius_m))
+    if not blocked.size:
+        return None
+    cells = np.floor((pts - np.asarray(field.origin)) / field.cell).astype(int)
+    on_map = (cells >= 0).all(1) & (cells[:, 0] < seen_free.shape[1]) & (cells[:, 1] < seen_free.shape[0])
+    seen = np.zeros(len(pts), bool)
+    seen[on_map] = seen_free[cells[on_map, 1], cells[on_map, 0]]
+    after = np.arange(len(pts)) > blocked[-1]
+    for free, rejoin in ((seen_free, seen & on_map), (np.ones_like(seen_free), on_map)):
+        for margin in margins_m:
+            way = _detour_to(pts, s, np.flatnonzero(after & rejoin & (clearance > radius_m + margin)),
+                             GridPlanner(free & (field.clearance > radius_m + margin), field.origin, field.cell))
+            if way is not None:
+                return way
+    return None
+
+
+def _detour_to(pts: np.ndarray, s: np.ndarray, rejoin: np.ndarray, planner: "GridPlanner") -> np.ndarray | None:
+    """The detour from ``pts[0]`` to the first of the ``rejoin`` indices on ``planner``'s grid, then the rest of
+    ``pts`` (arc lengths ``s``); None if there is no rejoin point, no path or only one too long."""
+    if not rejoin.size:
+        return None
+    try:
+        way = planner.plan(pts[0], pts[rejoin[0]])
+    except FpreproError:                        # the robot or the rejoin point is off the map or walled in
+        return None
+    if way is None or path_length(np.vstack([pts[:1], way]), 1.0) > DETOUR_STRETCH * s[rejoin[0]] + DETOUR_SLACK_M:
+        return None
+    return np.vstack([pts[:1], way, pts[rejoin[0] + 1:]])
 
 
 @dataclass
