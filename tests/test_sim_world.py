@@ -59,6 +59,21 @@ def test_lidar_box_room_matches_analytic_ranges(backend):
         assert set(np.unique(cloud.ring)) == set(range(16))
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_wall_inside_the_blind_zone_gives_no_return_and_hides_what_is_behind_it(backend):
+    """The sensor 0.25 m from a wall, nearer than ``min_range`` (0.30 m), beside a solid block: no return from
+    beyond the wall (the solid part of the plan) and none nearer than ``min_range``."""
+    env = load_environment()
+    free = np.ones((H_PX, W_PX), bool)
+    free[:, 150:] = False                                # the plan's solid half: x >= 3 m
+    with build_world(Floorplan(free, "half"), S, wall_height=WALL_H, pieces=[]) as world:
+        pose = Pose2D(3.0 - 0.25, 2.0, 0.0)
+        cloud = Lidar(env.lidar).scan(world, pose, 0.55, noise=False, backend=backend)
+        x = pose.x + cloud.points[:, 0]
+        assert x.max() <= 3.0 + 1e-6 and np.linalg.norm(cloud.points, axis=1).min() >= env.lidar.min_range
+        assert len(cloud) < env.lidar.rays                 # the wall's nearest stretch is in the blind zone
+
+
 def test_full_frame_gives_one_result_per_ray_in_chunks():
     env = load_environment()
     with box_room() as world:
@@ -90,7 +105,7 @@ def test_embree_and_pybullet_give_the_same_ranges(scene):
     sc = env.scene(scene)
     with scene_simulation(scene) as sim:
         lidar = sim.lidar
-        length = env.lidar.max_range - env.lidar.min_range
+        length = env.lidar.max_range
         rays = grazing = 0
         for x, y in sim.world.snap_to_free(sc.route, env.robot.radius):
             pose = sim.world.frame.pose_to_world_m(Pose2D(x, y, 0.3))       # the place in the as-built world

@@ -2,8 +2,11 @@
 
 ``rings`` beams from ``elevation_min`` to ``elevation_max`` (16 from -15 to +15
 degrees) at ``azimuth_steps`` azimuths per turn (1800: 0.2 degrees), one full
-turn per frame.  Rays start ``min_range`` out of the sensor (clear of the
-robot's own body); misses are removed; Gaussian range noise ``sigma`` is added
+turn per frame.  Rays start at the sensor (the robot's body is no surface of
+the world) and returns nearer than ``min_range`` are dropped, the sensor's blind
+zone: a wall nearer than that gives no return, never one from behind it (rays
+that once started ``min_range`` out jumped the wall of a narrow passage and saw
+the inside of the building's solid parts; traced on hm3d_5).  Misses are removed; Gaussian range noise ``sigma`` is added
 along the ray, drawn the same way whichever backend cast the frame.  Points come
 back in the sensor frame with their ring index.
 
@@ -158,17 +161,16 @@ class Lidar:
         """Start and end points ``(N, 3)`` in the world of every ray from a sensor at ``pose``, ``height``."""
         d = self.rotated(pose)
         o = np.array([pose.x, pose.y, height])
-        return o + self.spec.min_range * d, o + self.spec.max_range * d
+        return np.broadcast_to(o, d.shape).copy(), o + self.spec.max_range * d
 
     def scan(self, world, pose: Pose2D, height: float, noise: bool = True, backend: str | None = None) -> PointCloud:
         """One frame from a sensor at world ``pose`` (metres) and ``height`` above the floor of a
         :class:`~fprepro.sim.world.World`, cast by ``backend`` (default ``[lidar] backend``)."""
-        d = self.rotated(pose)
-        start = np.array([pose.x, pose.y, height]) + self.spec.min_range * d
+        start, _ = self.world_rays(pose, height)
         caster = world_caster(world, backend or self.spec.backend, self.spec.threads)
-        t = caster.cast(start, d, self.spec.max_range - self.spec.min_range)
-        hit = np.isfinite(t)
-        r = self.spec.min_range + t[hit]
+        t = caster.cast(start, self.rotated(pose), self.spec.max_range)
+        hit = np.isfinite(t) & (t >= self.spec.min_range)
+        r = t[hit]
         if noise and self.spec.range_noise_sigma > 0:
             r = r + self.rng.normal(0.0, self.spec.range_noise_sigma, r.size)
         pts = (self.directions[hit] * r[:, None]).astype(np.float32)
