@@ -137,3 +137,20 @@ def test_a_paper_row_of_table3_is_compared_with_the_papers_row_of_its_method():
     lines = {line.split(" | ")[0]: line for line in table3_markdown(table).splitlines() if line.startswith("| ")}
     assert "| 0.50 (0.25) | 0.25 (0.22) | 0.50 (0.00)" in lines["| F Node Only (paper)"]   # the paper's scene 9
     assert "(" not in lines["| Ours, estimated pose"]                                    # beyond the paper
+
+
+@pytest.mark.parametrize("local_detour", [True, False])
+def test_the_kit_detours_round_a_cabinet_on_the_path_and_the_paper_drives_at_it(local_detour):
+    """A cabinet (0.5 m x 2 m) across the path 1.5 m ahead in the egocentric map: with ``local_detour`` the path MPPI
+    follows keeps the robot radius clear of it; without, it is the global path, straight through."""
+    from fprepro.navigation.mppi import ObstacleField
+    from fprepro.perception.occupancy import OCCUPIED
+    agent = _agent(replace(PAPER, local_detour=local_detour))
+    agent.path_odom = np.array([[0.0, 0.0], [6.0, 0.0]])
+    state = np.full((60, 100), FREE, np.uint8)          # 10 m x 6 m, origin (-2, -3), 0.1 m cells
+    state[20:41, 35:40] = OCCUPIED                      # x 1.5-2.0 m, y -1.0-1.1 m
+    field = ObstacleField(state == OCCUPIED, (-2.0, -3.0), 0.1)
+    path = agent._ahead(0.0, np.array([0.0, 0.0]), field, state == FREE)
+    dense = np.concatenate([a + np.linspace(0, 1, 30)[:, None] * (b - a) for a, b in zip(path[:-1], path[1:])])
+    assert bool(field.distance(dense).min() >= agent.robot_radius_m) is local_detour
+    np.testing.assert_allclose(path[-1], [6.0, 0.0])
