@@ -154,3 +154,20 @@ def test_the_kit_detours_round_a_cabinet_on_the_path_and_the_paper_drives_at_it(
     dense = np.concatenate([a + np.linspace(0, 1, 30)[:, None] * (b - a) for a, b in zip(path[:-1], path[1:])])
     assert bool(field.distance(dense).min() >= agent.robot_radius_m) is local_detour
     np.testing.assert_allclose(path[-1], [6.0, 0.0])
+
+
+@pytest.mark.parametrize("pose_gate", [True, False])
+def test_the_pose_gate_holds_a_one_frame_jump_of_the_pose_source_and_takes_one_that_persists(pose_gate):
+    """The pose source says the robot is 1 m off for one frame, then back: with ``pose_gate`` the map from
+    odometry to the floorplan never moves; a jump that persists is taken after ``POSE_JUMP_FRAMES`` frames."""
+    from fprepro.navigation.agent import POSE_JUMP_FRAMES
+    agent = _agent(replace(PAPER, pose_gate=pose_gate))
+    odom, goal = Pose2D(10.0, 10.0, 0.0), np.array([50.0, 10.0])
+    seen = []
+    for pose in [odom, Pose2D(11.0, 10.0, 0.0), odom] + [Pose2D(11.0, 10.0, 0.0)] * (POSE_JUMP_FRAMES + 1):
+        agent.step(0.0, _frame(odom), None, pose, 1.0, goal)
+        seen.append(agent._to_fp.apply(np.array([[odom.x, odom.y]]))[0, 0] if pose_gate else None)
+    if pose_gate:
+        assert seen[:POSE_JUMP_FRAMES + 3] == [10.0] * (POSE_JUMP_FRAMES + 3) and seen[-1] == pytest.approx(11.0)
+    else:
+        assert agent._to_fp is None                    # the paper's agent takes every frame's pose as it comes

@@ -35,7 +35,12 @@ presets :data:`PLANNER_PRESETS` ``paper`` and ``kit``):
   one finds no path (kit);
 - ``local_detour`` -- where the global path just ahead runs through something the egocentric map shows
   (furniture across a floorplan edge), A* on that map finds the way round and MPPI follows it
-  (kit, :func:`fprepro.navigation.grid.local_detour`; every method).
+  (kit, :func:`fprepro.navigation.grid.local_detour`; every method);
+- ``pose_gate`` -- the pose source's map from odometry to the floorplan is held while it jumps by more than
+  ``POSE_JUMP_M`` from one frame to the next, for at most ``POSE_JUMP_FRAMES`` frames (a jump that persists
+  is a relocalization and is taken); with the robot's own localization a single frame's estimate now and then
+  lands a metre off and springs back, and every such frame moved the goal, the plan and the waypoint nodes
+  it added (kit; no effect with the true pose, which never jumps).
 
 The paper gives the baselines A* on their grid (inflated by the robot radius) and nothing else.
 """
@@ -71,9 +76,10 @@ class PlannerOptions:
     goal_component_start: bool = True
     relaxed_inflation: bool = True
     local_detour: bool = True
+    pose_gate: bool = True
 
 
-PLANNER_PRESETS = {"paper": PlannerOptions(*[False] * 8),
+PLANNER_PRESETS = {"paper": PlannerOptions(*[False] * 9),
                    "kit": PlannerOptions()}
 
 
@@ -93,6 +99,7 @@ NO_PATH_TURN = 0.3            # rad/s: turning on the spot while there is no pat
 STALL_S, STALL_M = 4.0, 0.15  # stalled: less than STALL_M metres driven in the last STALL_S seconds
 RECOVERY_V, RECOVERY_S = -0.15, 1.5   # the recovery every method shares: back up this fast (m/s) this long (s), replan
 DETOUR_HOLD_S = 1.0           # a local detour is followed this long before the path ahead is checked again
+POSE_JUMP_M, POSE_JUMP_FRAMES = 0.3, 10   # pose_gate: a jump of the pose source this large is held this many frames
 
 
 def _clear(a: np.ndarray, b: np.ndarray, field: ObstacleField, radius: float, step: float = 0.05) -> bool:
@@ -152,6 +159,8 @@ class NavigationAgent:
     _fixed: WeightedGraphPlanner | GridPlanner | None = field(init=False, default=None, repr=False)
     _fixed_ppm: float | None = field(init=False, default=None, repr=False)    # the scale _fixed was made at
     _detour: tuple | None = field(init=False, default=None, repr=False)       # (plans, t, path): the local detour held
+    _to_fp: Similarity2D | None = field(init=False, default=None, repr=False)  # pose_gate: the odometry -> floorplan map taken
+    _held: int = field(init=False, default=0, repr=False)                     # pose_gate: frames the last jump was held
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -294,7 +303,7 @@ class NavigationAgent:
         """Forget the path, the stall window and MPPI's nominal sequence (the maps persist)."""
         self.path_odom, self.path_nodes, self.last_plan_t = None, [], -np.inf
         self._track, self._recover_until, self._next_floorplan, self._node_ids = [], -np.inf, None, []
-        self._detour = None
+        self._detour, self._to_fp, self._held = None, None, 0
         self.mppi.reset()
 
     # -- one frame
@@ -321,6 +330,8 @@ class NavigationAgent:
             return 0.0, NO_PATH_TURN, False
         odom = result.odom
         to_fp = odometry_to_floorplan(odom, pose_px, pixels_per_meter)
+        if self.options.pose_gate:
+            to_fp = self._gated(to_fp, odom)
         goal_odom = to_fp.inverse().apply(np.asarray(goal_px, float)[None])[0]
         stop = self.nav.stop_distance if self.options.stop_distance else self.nav.goal_tolerance
         if np.hypot(goal_odom[0] - odom.x, goal_odom[1] - odom.y) < stop:
@@ -342,6 +353,18 @@ class NavigationAgent:
         field = ObstacleField(f.occupied, f.origin, f.cell)
         v, w = self.mppi.command(odom.as_array(), self._ahead(t, np.array([odom.x, odom.y]), field, f.free), field)
         return v, w, False
+
+    def _gated(self, to_fp: Similarity2D, odom: Pose2D) -> Similarity2D:
+        """``pose_gate``: the map taken last frame while the new one moves the robot or a point 2 m ahead of it
+        by more than ``POSE_JUMP_M`` (for at most ``POSE_JUMP_FRAMES`` frames in a row), else the new one."""
+        if self._to_fp is not None and self._held < POSE_JUMP_FRAMES:
+            probe = np.array([[odom.x, odom.y], [odom.x + 2.0 * np.cos(odom.theta), odom.y + 2.0 * np.sin(odom.theta)]])
+            jump_m = np.hypot(*(to_fp.apply(probe) - self._to_fp.apply(probe)).T).max() / to_fp.scale
+            if jump_m > POSE_JUMP_M:
+                self._held += 1
+                return self._to_fp
+        self._to_fp, self._held = to_fp, 0
+        return to_fp
 
     def _ahead(self, t: float, xy: np.ndarray, field: ObstacleField, seen_free: np.ndarray) -> np.ndarray:
         """The path MPPI follows: :meth:`path_ahead`, or with ``local_detour`` the way round what blocks it
