@@ -215,7 +215,7 @@ def local_detour(path: np.ndarray, field: ObstacleField, seen_free: np.ndarray, 
     seen = np.zeros(len(pts), bool)
     seen[on_map] = seen_free[cells[on_map, 1], cells[on_map, 0]]
     after = np.arange(len(pts)) > blocked[-1]
-    for free, rejoin in ((seen_free, seen & on_map), (np.ones_like(seen_free), on_map)):
+    for free, rejoin in ((seen_free, seen), (True, on_map)):        # seen-free cells, then unknown ones optimistic
         for margin in margins_m:
             way = _detour_to(pts, s, np.flatnonzero(after & rejoin & (clearance > radius_m + margin)),
                              GridPlanner(free & (field.clearance > radius_m + margin), field.origin, field.cell))

@@ -6,9 +6,10 @@ turn per frame.  Rays start at the sensor (the robot's body is no surface of
 the world) and returns nearer than ``min_range`` are dropped, the sensor's blind
 zone: a wall nearer than that gives no return, never one from behind it (rays
 that once started ``min_range`` out jumped the wall of a narrow passage and saw
-the inside of the building's solid parts; traced on hm3d_5).  Misses are removed; Gaussian range noise ``sigma`` is added
-along the ray, drawn the same way whichever backend cast the frame.  Points come
-back in the sensor frame with their ring index.
+the inside of the building's solid parts; traced on hm3d_5).  Misses are
+removed; Gaussian range noise ``sigma`` is added along the ray, drawn the same
+way whichever backend cast the frame.  Points come back in the sensor frame
+with their ring index.
 
 Two backends answer "where does this ray stop" (``[lidar] backend`` in
 ``environment/robot.toml``); pybullet keeps the world, its bodies and the robot's
@@ -157,18 +158,23 @@ class Lidar:
         c, s = np.cos(pose.theta), np.sin(pose.theta)
         return self.directions @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
 
+    def origins_and_directions(self, pose: Pose2D, height: float) -> tuple[np.ndarray, np.ndarray]:
+        """Start points (the sensor) and unit directions ``(N, 3)`` in the world of every ray from a sensor at
+        ``pose``, ``height``."""
+        d = self.rotated(pose)
+        return np.broadcast_to(np.array([pose.x, pose.y, height]), d.shape).copy(), d
+
     def world_rays(self, pose: Pose2D, height: float) -> tuple[np.ndarray, np.ndarray]:
         """Start and end points ``(N, 3)`` in the world of every ray from a sensor at ``pose``, ``height``."""
-        d = self.rotated(pose)
-        o = np.array([pose.x, pose.y, height])
-        return np.broadcast_to(o, d.shape).copy(), o + self.spec.max_range * d
+        start, d = self.origins_and_directions(pose, height)
+        return start, start + self.spec.max_range * d
 
     def scan(self, world, pose: Pose2D, height: float, noise: bool = True, backend: str | None = None) -> PointCloud:
         """One frame from a sensor at world ``pose`` (metres) and ``height`` above the floor of a
         :class:`~fprepro.sim.world.World`, cast by ``backend`` (default ``[lidar] backend``)."""
-        start, _ = self.world_rays(pose, height)
+        start, d = self.origins_and_directions(pose, height)
         caster = world_caster(world, backend or self.spec.backend, self.spec.threads)
-        t = caster.cast(start, self.rotated(pose), self.spec.max_range)
+        t = caster.cast(start, d, self.spec.max_range)
         hit = np.isfinite(t) & (t >= self.spec.min_range)
         r = t[hit]
         if noise and self.spec.range_noise_sigma > 0:
