@@ -89,6 +89,29 @@ def test_reuse_needs_the_same_kit_and_tasks(tmp_path):
     assert out.stat().st_mtime_ns != mtime, "a CSV from another version of the kit is never reused"
 
 
+def test_a_stopped_run_picks_up_from_its_checkpoint(tmp_path):
+    """The checkpoint of a run stopped after one task (its last line cut off mid-write): the next run takes
+    that task's rows from it (here marked, so a rerun would show) and runs only the rest; another version's
+    checkpoint is never used, and a finished run removes its checkpoint."""
+    out = tmp_path / "t.csv"
+    _, rows = sweep.run_experiment("table2", "quick", 1, 0, SCENE, out=out)
+    tasks = sweep.make_tasks("table2", "quick", 1, 0, SCENE)
+    part = sweep.Checkpoint(out.with_name(out.name + ".partial"), sweep.run_version(tasks))
+    marked = [{**rows[0], "ate_m": 123.0}]
+    part.add(0, marked)
+    with open(part.path, "a") as f:
+        f.write('{"task": 1, "rows": [{"exper')
+    assert set(part.load()) == {0}
+    lines = []
+    _, again = sweep.run_experiment("table2", "quick", 1, 0, SCENE, out=out, progress=lines.append)
+    assert again[0]["ate_m"] == 123.0 and again[1:] == rows[1:]
+    assert any("1/" in line and "checkpoint" in line for line in lines)
+    assert not part.path.exists(), "a finished run leaves no checkpoint"
+    sweep.Checkpoint(part.path, "another version of the kit").add(0, marked)
+    _, fresh = sweep.run_experiment("table2", "quick", 1, 0, SCENE, out=out)
+    assert fresh == rows
+
+
 def test_swapped_stage_is_never_mistaken_for_the_kit():
     class Flat:
         dim = 4

@@ -213,20 +213,25 @@ def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Envi
     return out
 
 
-PASSAGE_MARGIN_M = 0.15      # a route's short way must stay drivable with this much room to spare each side
+PASSAGE_MARGIN_M = 0.15      # the kit's draw: a route's short way must stay drivable with this much room each side
 DETOUR_LIMIT = 1.15          # ... and be at most this much longer than the geodesic the SPL is measured against
 
 
 def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_m: float = 12.0,
-                     radius_m: float = 0.2, margin_m: float = PASSAGE_MARGIN_M
+                     radius_m: float = 0.2, margin_m: float = PASSAGE_MARGIN_M,
+                     detour_limit: float | None = DETOUR_LIMIT
                      ) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """``n`` point-goal routes chained through FTG nodes the robot can reach (each route starts where the
-    last ended), every one with a geodesic length in ``[min_m, max_m]`` (pixels out; seeded).
+    last ended), every one with a geodesic length in ``[min_m, max_m]`` (pixels out; seeded).  The geodesic
+    is measured on the configuration space of ``radius_m``; a route must also be drivable on that of
+    ``radius_m + margin_m``.
 
-    The kit's draw (``margin_m > 0``): a route is kept only if it can be driven with ``margin_m`` to spare
-    on each side of the robot at most ``DETOUR_LIMIT`` times longer than its geodesic (a shortest way
-    through a gap the robot fits by a few centimetres is a test of the simulator's contact model, not of
-    the planner).  The paper's draw (IV-C, ``margin_m = 0``): every reachable goal of that length."""
+    - The kit's draw (``detour_limit`` a number): that wider way is at most ``detour_limit`` times the
+      geodesic (a shortest way through a gap the robot fits by a few centimetres is a test of the
+      simulator's contact model, not of the planner).
+    - The paper's draw (IV-C, ``detour_limit=None``): every goal of that length the robot reaches, however
+      long the way it can drive; ``margin_m`` is then what the robot needs to see a passage as open (one
+      cell of its egocentric map), not room to spare."""
     mpp = sim.world.meters_per_pixel
     cs, wide = robot_cspace(sim, radius_m), robot_cspace(sim, radius_m + margin_m)
     nodes = [n_ for n_ in graph.nodes if wide[int(graph.nodes[n_]["y"]), int(graph.nodes[n_]["x"])]]
@@ -236,11 +241,12 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     xy = np.array([[graph.nodes[k]["x"], graph.nodes[k]["y"]] for k in nodes], float) + 0.5
     rng = np.random.default_rng(seed)
     ok = wide[np.floor(xy[:, 1]).astype(int), np.floor(xy[:, 0]).astype(int)]    # the pixel geodesic_m checks
-    if margin_m <= 0:                                       # the paper's draw: the nodes the robot reaches
-        ok &= _in_largest_component(cs, xy)
+    if detour_limit is None:                                # the paper's draw: the nodes the robot reaches
+        ok &= _in_largest_component(wide, xy)
     if ok.sum() < 2:
         raise FpreproError("no route possible: fewer than two FTG nodes lie where the robot can drive with room "
                            "to spare; is --meters-per-pixel right?")
+    limit = np.inf if detour_limit is None else detour_limit
     i = rng.integers(len(xy))
     while not ok[i]:
         i = rng.integers(len(xy))
@@ -251,11 +257,11 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
             break
         cand = xy[rng.integers(len(xy))]
         d = np.hypot(*(cand - here)) * mpp
-        if not min_m * 0.7 <= d <= max_m:
+        if not min_m * 0.7 <= d <= max_m or _drawn(routes, here, cand):
             continue
         try:
             g = geodesic_m(cs, here, cand, mpp)
-            ok = min_m <= g <= max_m and (margin_m <= 0 or geodesic_m(wide, here, cand, mpp) <= DETOUR_LIMIT * g)
+            ok = min_m <= g <= max_m and geodesic_m(wide, here, cand, mpp) <= limit * g
         except FpreproError:
             continue
         if ok:
@@ -264,6 +270,12 @@ def generated_routes(sim, graph, n: int, seed: int = 0, min_m: float = 5.0, max_
     if len(routes) < n:
         raise FpreproError(f"only {len(routes)} of {n} routes of {min_m:g}-{max_m:g} m found on this floorplan")
     return routes
+
+
+def _drawn(routes: list, a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether the route between ``a`` and ``b`` (either way) is among ``routes`` already."""
+    pair = {tuple(map(float, a)), tuple(map(float, b))}
+    return any({s, g} == pair for s, g in routes)
 
 
 def _in_largest_component(cs: np.ndarray, xy: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import json
 import os
 import pickle
 from contextlib import contextmanager
@@ -262,16 +263,18 @@ def _tidy(row: dict) -> dict:
 
 
 def run_serial(tasks: list[EpisodeTask], progress=None, cache: SetupCache | None = None,
-               keep: dict | None = None) -> list[dict]:
+               keep: dict | None = None, on_done=None) -> list[dict]:
     """Every task in this process, in order (``keep``, optional: receives each navigation task's route
-    results under the task)."""
+    results under the task; ``on_done(i, rows)``, optional: called as task ``i`` finishes)."""
     cache = cache or SetupCache()
     rows = []
-    for task in _progress(tasks, progress):
+    for i, task in enumerate(_progress(tasks, progress)):
         task_rows, payload = run_task(task, cache)
         rows += task_rows
         if callable(progress):
             progress(_done_line(task, task_rows))
+        if on_done is not None:
+            on_done(i, task_rows)
         if keep is not None and payload is not None:
             keep[task] = payload
     return rows
@@ -418,10 +421,10 @@ def dask_client(scheduler: str | None = None, workers: int = 2):
 
 
 def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: int = 2, progress=None,
-             keep: dict | None = None) -> list[dict]:
+             keep: dict | None = None, on_done=None) -> list[dict]:
     """Every task as its own Dask task, longest expected first (:func:`longest_first`, as Dask priorities:
     a set-up's priority is that of the tasks that wait for it); rows come back in the tasks' order,
-    whatever order they finish in."""
+    whatever order they finish in (``on_done(i, rows)``, optional: called as task ``i`` finishes)."""
     from distributed import as_completed      # only for a distributed run
     env = load_environment()
     order = longest_first(tasks, env)
@@ -447,6 +450,8 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
         done: dict[int, tuple] = {}
         for fut in _progress(as_completed(futures), progress):
             done[futures[fut]] = fut.result()
+            if on_done is not None:
+                on_done(futures[fut], done[futures[fut]][0])
             if callable(progress):
                 progress(f"{len(done)}/{len(tasks)} " + _done_line(tasks[futures[fut]], done[futures[fut]][0]))
     rows = []
@@ -459,11 +464,70 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
 
 
 def run_tasks(tasks: list[EpisodeTask], workers: int = 1, scheduler: str | None = None, progress=None,
-              cache: SetupCache | None = None, keep: dict | None = None) -> list[dict]:
-    """Serial with one worker and no scheduler, else on Dask."""
-    if scheduler or workers > 1:
-        return run_dask(tasks, scheduler, workers, progress, keep)
-    return run_serial(tasks, progress, cache, keep)
+              cache: SetupCache | None = None, keep: dict | None = None,
+              checkpoint: Checkpoint | None = None) -> list[dict]:
+    """Serial with one worker and no scheduler, else on Dask.  With a ``checkpoint`` (and no ``keep``,
+    which needs the episodes themselves), the tasks it holds from an earlier, stopped run of the same
+    version are not run again, and each task that finishes is added to it."""
+    done = checkpoint.load() if checkpoint is not None and keep is None else {}
+    todo = [i for i in range(len(tasks)) if i not in done]
+    if done and callable(progress):
+        progress(f"{len(done)}/{len(tasks)} tasks from the checkpoint of a stopped run ({checkpoint.path.name})")
+
+    def finished(j: int, rows: list[dict]) -> None:
+        done[todo[j]] = rows
+        if checkpoint is not None:
+            checkpoint.add(todo[j], rows)
+    if todo:
+        rest = [tasks[i] for i in todo]
+        if scheduler or workers > 1:
+            run_dask(rest, scheduler, workers, progress, keep, finished)
+        else:
+            run_serial(rest, progress, cache, keep, finished)
+    return [row for i in range(len(tasks)) for row in done[i]]
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """The rows of a run's finished tasks, one JSON line per task beside the run's CSV (its first line the
+    run's version), so that a run stopped part-way picks up where it stopped: a long sweep loses at most
+    the tasks that were running.  Another version (the kit's code, the tasks, the seeds) starts afresh."""
+
+    path: Path
+    version: str
+
+    def load(self) -> dict[int, list[dict]]:
+        """The finished tasks' rows by task index; none if the file is missing, from another version, or
+        cut off (a last line half-written is dropped)."""
+        if not self.path.exists():
+            return {}
+        lines = self.path.read_text().splitlines()
+        if not lines or lines[0] != self.version:
+            return {}
+        done = {}
+        for line in lines[1:]:
+            try:
+                entry = json.loads(line)
+            except json.JSONDecodeError:
+                break
+            done[int(entry["task"])] = entry["rows"]
+        return done
+
+    def add(self, task: int, rows: list[dict]) -> None:
+        """Append task ``task``'s rows (the version line first, if the file is new or another version's)."""
+        fresh = not self.path.exists() or self.path.read_text().split("\n", 1)[0] != self.version
+        with open(self.path, "w" if fresh else "a") as f:
+            if fresh:
+                f.write(self.version + "\n")
+            f.write(json.dumps({"task": task, "rows": rows}, default=_plain) + "\n")
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _plain(value):
+    """numpy scalars as Python numbers, for JSON."""
+    return value.item() if hasattr(value, "item") else str(value)
 
 
 # ------------------------------------------------------------------------------------------ tidy CSV
@@ -656,7 +720,9 @@ def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root
     The rows are written to ``out`` (default :func:`result_paths`), with the kit's version
     (:func:`fprepro.paths.kit_version`) beside them; ``reuse`` loads them instead of running when that
     file is there from the same version of the kit and the same tasks (``keep`` needs the episodes
-    themselves, so it always runs).  ``rows``: only these rows of the table."""
+    themselves, so it always runs).  A run that is stopped part-way leaves a :class:`Checkpoint`
+    (``out`` + ``.partial``); the next run of the same version takes its finished tasks from there.
+    ``rows``: only these rows of the table."""
     swapped = cache.signature() if cache is not None else ""
     if swapped and (workers > 1 or scheduler):
         raise FpreproError("a swapped stage (SetupCache with its own encoder, interpreter or environment) runs "
@@ -665,17 +731,25 @@ def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root
     tag = "-".join(filter(None, [swapped, config_hash(sorted(rows))[:6] if rows is not None else ""]))
     csv_path = Path(out) if out else result_paths(experiment, profile, seeds, root, tag)[0]
     stamp = csv_path.with_name(csv_path.name + ".version")
-    version = config_hash({"kit": kit_version(), "swapped": swapped, "tasks": [t.label() for t in tasks],
-                           "seeds": [t.seed for t in tasks]})
+    version = run_version(tasks, swapped)
     if reuse and keep is None and csv_path.exists() and stamp.exists() and stamp.read_text() == version:
         tidy = read_csv(csv_path)
     else:
-        tidy = run_tasks(tasks, workers, scheduler, progress, cache, keep)
+        checkpoint = Checkpoint(csv_path.with_name(csv_path.name + ".partial"), version)
+        tidy = run_tasks(tasks, workers, scheduler, progress, cache, keep, checkpoint)
         write_csv(tidy, csv_path)
         stamp.write_text(version)
+        checkpoint.remove()
     table = table_from_rows(experiment, tidy)
     table["root_seed"] = root
     return table, tidy
+
+
+def run_version(tasks: list[EpisodeTask], swapped: str = "") -> str:
+    """What a run's rows depend on: the kit's code (:func:`fprepro.paths.kit_version`), a swapped stage's
+    signature, the tasks and their seeds; the stamp of its CSV and the first line of its checkpoint."""
+    return config_hash({"kit": kit_version(), "swapped": swapped, "tasks": [t.label() for t in tasks],
+                        "seeds": [t.seed for t in tasks]})
 
 
 def default_workers(seeds: int) -> int:
