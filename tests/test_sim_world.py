@@ -9,6 +9,7 @@ from fprepro.geometry import Pose2D
 from fprepro.geometry import compose_pose
 from fprepro.sensors import LidarSpec
 from fprepro.sim.config import OdometryNoise, floorplan_for, load_environment
+from fprepro.sim.driver import PathFollower
 from fprepro.sim.lidar import BACKENDS, MAX_BATCH, Lidar, cast_batch, world_caster
 from fprepro.sim.robot import Robot, sample_odometry
 from fprepro.sim.simulation import scene_simulation
@@ -242,3 +243,22 @@ def test_catalogue_refuses_unknown_keys(tmp_path):
     (tmp_path / "scenes.toml").write_text(text)
     with pytest.raises(FpreproError, match="clutter_sed"):
         load_environment(tmp_path)
+
+
+def test_the_driver_reaches_a_dead_end_the_route_visits_before_it_turns_back():
+    """A route out to a dead end and back the same way, its tip point doubled (where one leg ends and the
+    next starts).  Pure pursuit aims at the first point a lookahead away; short of the tip that point is on
+    the way back, so the driver used to turn round a lookahead short of the place it was sent to (and, with
+    its position jittering about that distance, turn on the spot there for minutes: generated:5001)."""
+    out = np.c_[np.zeros(13), np.arange(13) * 0.25]
+    path = np.vstack([out, out[-1:], out[::-1]])
+    follower = PathFollower(path, lookahead=0.35)
+    pose, nearest = Pose2D(0.0, 0.0, np.pi / 2), np.inf
+    for _ in range(400):
+        v, w, done = follower.command(pose)
+        if done:
+            break
+        pose = Pose2D(pose.x + 0.1 * v * np.cos(pose.theta), pose.y + 0.1 * v * np.sin(pose.theta), pose.theta + 0.1 * w)
+        nearest = min(nearest, float(np.hypot(pose.x - out[-1, 0], pose.y - out[-1, 1])))
+    assert done, "the driver should come back to the route's end"
+    assert nearest < 0.15, f"the driver turned back {nearest:.2f} m short of the dead end"

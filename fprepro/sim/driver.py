@@ -112,5 +112,16 @@ class PathFollower:
             return 0.0, 0.0, True
         dist = np.hypot(*(self.path[self.index:] - p).T)
         ahead = np.flatnonzero(dist >= self.lookahead)
-        target = self.path[self.index + ahead[0]] if ahead.size else self.path[-1]
+        j = self.index + ahead[0] if ahead.size else len(self.path) - 1
+        target = self.path[min(j, self._next_cusp())]
         return (*_steer(pose, target, self.v_max, self.omega_max), False)
+
+    def _next_cusp(self) -> int:
+        """The first point after the one the robot is at where the path turns back on itself (a dead end the
+        route visits and leaves the way it came); the driver goes to it before it aims beyond it, or pure
+        pursuit would aim at the way back from short of the tip and turn on the spot there."""
+        seg = np.diff(self.path[self.index:], axis=0)
+        moving = np.flatnonzero(np.hypot(*seg.T) > 1e-9)       # a leg's end and the next leg's start coincide
+        s = seg[moving]
+        back = np.flatnonzero(np.einsum("ij,ij->i", s[:-1], s[1:]) < 0)
+        return self.index + int(moving[back[0] + 1]) if back.size else len(self.path) - 1
