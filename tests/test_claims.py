@@ -31,3 +31,15 @@ def test_a_three_way_tie_is_reported_as_a_tie_not_as_holding():
     lowest = next(c for c in claims.table3_claims(_table3(sr | {claims.F_NODE: 0.5}, 0.03)) if "lowest SR" in c.paper)
     assert lowest.verdict == "holds"
     assert "0.500 ± 0.030" in lowest.kit
+
+
+def test_a_missed_goal_is_reported_with_where_the_robot_gave_up():
+    sr = {claims.SLAM + claims.PAPER: 1.0, claims.GRID + claims.PAPER: 1.0, claims.F_NODE + claims.PAPER: 1.0,
+          "Ours" + claims.PAPER: 0.5}
+    t3 = _table3(sr, 0.0)
+    t3["rows"]["Ours" + claims.PAPER]["hm3d_1"] = {"routes": [
+        {"success": True, "path_m": 9.0, "shortest_m": 8.0, "spl": 0.89, "time_s": 30.0},
+        {"success": False, "path_m": 6.35, "shortest_m": 10.82, "spl": 0.0, "time_s": 85.0}]}
+    every = next(c for c in claims.table3_claims(t3) if "every goal" in c.paper)
+    assert every.verdict == "fails" and not every.asserted
+    assert every.reason == "first seed: missed hm3d_1 route 2 (6.3 m driven of 10.8 m, stopped at 85 s)"

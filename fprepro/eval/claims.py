@@ -120,22 +120,22 @@ def table2_claims(t2: dict, discrepancy: dict | None = None) -> list[Claim]:
 
 
 def table3_claims(t3: dict) -> list[Claim]:
-    """Table III's claims, once per planner family (:data:`NAV_FAMILIES`); the paper's family is the one the
-    paper describes, so only its claims can be asserted."""
+    """Table III's claims, once per planner family (:data:`NAV_FAMILIES`), all reported, none asserted: on the
+    routes drawn the paper's way even the paper's ours misses goals where furniture the floorplan does not
+    show closes the way it plans (the claim's reason lists them)."""
     sr, spl, first = _cells(t3, "sr"), _cells(t3, "spl"), _cells(t3, "spl_first")
     out = []
     for family, rows in NAV_FAMILIES.items():
         if not all(r in sr for r in rows):
             continue
         slam, _, fnode, ours = rows
-        paper = family == "the paper's planners"
 
         def listed(cells: dict) -> str:
             return ", ".join(f"{r} {cells[r]}" for r in rows)
 
         out += [
             Claim("III", f"ours reaches every goal: SR 1.00 ({family})", "holds" if sr[ours].mean == 1.0 else "fails",
-                  f"{ours}: SR {sr[ours]}", paper),
+                  f"{ours}: SR {sr[ours]}", False, failed_routes(t3, ours)),
             Claim("III", f"F Node Only has the lowest SR ({family})", best_of(fnode, {r: sr[r] for r in rows}, True),
                   listed(sr), False),
             Claim("III", f"ours has the highest SPL ({family})", best_of(ours, {r: spl[r] for r in rows}, False),
@@ -144,6 +144,15 @@ def table3_claims(t3: dict) -> list[Claim]:
                   ordering(first[ours], first[slam], False), f"{slam} {first[slam]}, {ours} {first[ours]}", False),
         ]
     return out
+
+
+def failed_routes(t3: dict, row: str) -> str:
+    """The routes ``row`` did not reach in the first seed, per scene: where and when it gave up (from the
+    table's per-route results)."""
+    parts = [f"{sc} route {i + 1} ({r['path_m']:.1f} m driven of {r['shortest_m']:.1f} m, stopped at {r['time_s']:.0f} s)"
+             for sc in t3["scenes"] for i, r in enumerate(t3["rows"][row].get(sc, {}).get("routes", []))
+             if not r["success"]]
+    return ("first seed: missed " + "; ".join(parts)) if parts else ""
 
 
 def _verdicts(claims: list[Claim]) -> str:
