@@ -515,7 +515,7 @@ class Checkpoint:
 
     def add(self, task: int, rows: list[dict]) -> None:
         """Append task ``task``'s rows (the version line first, if the file is new or another version's)."""
-        fresh = not self.path.exists() or self.path.read_text().split("\n", 1)[0] != self.version
+        fresh = not self.path.exists() or self._first_line() != self.version
         with open(self.path, "w" if fresh else "a") as f:
             if fresh:
                 f.write(self.version + "\n")
@@ -523,6 +523,10 @@ class Checkpoint:
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+    def _first_line(self) -> str:
+        with open(self.path) as f:
+            return f.readline().rstrip("\n")
 
 
 def _plain(value):
