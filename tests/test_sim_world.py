@@ -12,7 +12,8 @@ from fprepro.sim.config import OdometryNoise, floorplan_for, load_environment
 from fprepro.sim.driver import PathFollower
 from fprepro.sim.lidar import BACKENDS, MAX_BATCH, Lidar, cast_batch, world_caster
 from fprepro.sim.robot import Robot, sample_odometry
-from fprepro.sim.simulation import scene_simulation
+from fprepro.errors import FpreproError
+from fprepro.sim.simulation import make_simulation, scene_simulation
 from fprepro.sim.world import ClutterPiece, build_world, configuration_space, place_clutter, wall_segments
 
 S = 0.02                       # metres per pixel of the test rooms
@@ -159,6 +160,20 @@ def test_robot_stops_at_clutter():
         assert 4.0 - env.robot.radius - env.robot.max_step <= robot.pose.x <= 4.0 - env.robot.radius + 1e-9  # touching at most
 
 
+def test_a_start_under_furniture_moves_beside_it_and_a_start_in_a_wall_is_refused():
+    """The discrepancy sweep's denser clutter covered a route's first place on an exact drawing (stop 24)."""
+    plan = Floorplan(np.ones((H_PX, W_PX), bool), "box")
+    table = ClutterPiece("table", False, 1.5, 1.5, 2.5, 2.5, 0.75)           # over the start at (2 m, 2 m)
+    with make_simulation(plan, S, Pose2D(100.0, 100.0, 0.3), pieces=[table]) as sim:
+        x, y, th = sim.ground_truth().pose.x, sim.ground_truth().pose.y, sim.ground_truth().pose.theta
+        r = load_environment().robot.radius
+        assert not sim.robot.collides(sim.robot.pose) and th == pytest.approx(0.3)
+        assert not (1.5 - r < x < 2.5 + r and 1.5 - r < y < 2.5 + r)        # beside the table ...
+        assert np.hypot(x - 2.0, y - 2.0) <= 0.5 + r + 2 * S                 # ... at the nearest side
+    with pytest.raises(FpreproError, match="in the floorplan"):
+        make_simulation(plan, S, Pose2D(3.0, 100.0, 0.0), pieces=[table])   # 6 cm from the drawing's wall
+
+
 def test_robot_slides_along_a_wall_at_a_glancing_contact_and_stops_head_on():
     env = load_environment()
     r = env.robot.radius
@@ -227,7 +242,6 @@ def test_catalogue_declares_the_evaluation_scenes_and_vlp16():
 
 @pytest.mark.parametrize("name", ["hm3d_1", "hm3d_5", "hm3d_9"])
 def test_catalogue_start_poses_are_free(name):
-    from fprepro.sim.simulation import scene_simulation
     env = load_environment()
     for k in range(len(env.scene(name).start_poses)):
         with scene_simulation(name, start_index=k, env=env) as sim:
@@ -236,7 +250,6 @@ def test_catalogue_start_poses_are_free(name):
 
 
 def test_catalogue_refuses_unknown_keys(tmp_path):
-    from fprepro.errors import FpreproError
     from fprepro.paths import ENVIRONMENT
     (tmp_path / "robot.toml").write_text((ENVIRONMENT / "robot.toml").read_text())
     text = (ENVIRONMENT / "scenes.toml").read_text().replace("clutter_seed = 101", "clutter_sed = 101")

@@ -89,8 +89,7 @@ def make_simulation(plan: Floorplan, meters_per_pixel: float, start: Pose2D | No
         start = sample_free_poses(world, env.robot.radius, 1, rng)[0]
         start_m = pose_pixels_to_meters(start, s)                  # world grid -> world metres
     else:
-        if not world.asbuilt.exact:          # the building may block what the drawing shows free: nearest free cell
-            start = Pose2D(*world.snap_to_free([start.xy], env.robot.radius)[0], start.theta)
+        start = start_in_building(world, start, env.robot.radius)
         start_m = world.frame.pose_to_world_m(start)
     robot = Robot(world, env.robot, start_m, env.odometry, np.random.default_rng(rng.integers(2**32)))
     sim = Simulation(world, robot, Lidar(env.lidar, np.random.default_rng(rng.integers(2**32))), env)
@@ -98,6 +97,23 @@ def make_simulation(plan: Floorplan, meters_per_pixel: float, start: Pose2D | No
         sim.close()
         raise FpreproError(f"start pose ({start.x:.0f}, {start.y:.0f}) px is inside an obstacle or too near one")
     return sim
+
+
+def start_in_building(world: World, start: Pose2D, radius: float) -> Pose2D:
+    """A start pose given in the drawing (pixels), where the robot stands in the building.
+
+    A pose the drawing itself shows blocked (in a wall, too near one, off the image) is the caller's
+    mistake: refused.  A pose the drawing shows free but the building blocks (furniture the drawing does
+    not show, an as-built wall) is moved to the nearest place the robot fits (:meth:`World.snap_to_free`),
+    as every route point is: the caller cannot know where the simulator put its furniture."""
+    s = world.meters_per_pixel
+    free = np.asarray(world.plan.free, bool)
+    x, y = int(np.floor(start.x)), int(np.floor(start.y))
+    inside = 0 <= x < free.shape[1] and 0 <= y < free.shape[0]
+    if not inside or not configuration_space(free, radius / s)[y, x]:
+        raise FpreproError(f"start pose ({start.x:.0f}, {start.y:.0f}) px is inside an obstacle or too near one "
+                           f"in the floorplan (the robot's radius is {radius:g} m); pick a pose on free floor")
+    return Pose2D(*world.snap_to_free([start.xy], radius)[0], start.theta)
 
 
 def scene_simulation(name: str, start_index: int = 0, seed: int = 0, env: Environment | None = None,

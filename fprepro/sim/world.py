@@ -409,7 +409,8 @@ class World:
         c = np.clip(cells[bad], 0, np.array(cs.shape[::-1]) - 1)
         if (dist[c[:, 1], c[:, 0]] * self.meters_per_pixel > max_m).any():
             raise FpreproError(f"{self.plan.name}: a route point lies more than {max_m:g} m from where the robot fits "
-                               "in the as-built world; lower the as-built error or move the point")
+                               "in the building (furniture or an as-built wall stands there); lower the clutter or the "
+                               "as-built error, or move the point")
         near = np.stack([cols[c[:, 1], c[:, 0]], rows[c[:, 1], c[:, 0]]], axis=1) + 0.5
         pts[bad] = self.frame.to_floorplan_px(near * self.meters_per_pixel)
         return pts
