@@ -148,6 +148,17 @@ def test_catalogue_refuses_a_bad_as_built_error(tmp_path):
     assert env.scene("hm3d_1").asbuilt.seed == env.scene("hm3d_1").clutter.seed
 
 
+def test_with_asbuilt_sets_every_scene_and_zero_gives_the_exact_extrusion():
+    env = load_environment()
+    exact, off = env.with_asbuilt(0.0, 0.0), env.with_asbuilt(0.05, 0.06)
+    for name, sc in env.scenes.items():
+        assert exact.scene(name).asbuilt.exact and exact.scene(name).asbuilt.seed == sc.asbuilt.seed
+        assert (off.scene(name).asbuilt.aspect_error, off.scene(name).asbuilt.wall_shift_m) == (0.05, 0.06)
+        assert off.scene(name).clutter == sc.clutter and off.scene(name).route == sc.route
+    with pytest.raises(FpreproError, match="aspect_error"):
+        env.with_asbuilt(0.7)
+
+
 def test_furniture_is_carried_into_the_building_with_its_room():
     """The as-built world's furniture is the drawing's (the exact world's), each piece moved by the affine
     map and the local wall shift, its size kept; none inside a wall."""

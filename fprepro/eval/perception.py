@@ -40,6 +40,17 @@ def floorplan_scan_at_truth(plan: Floorplan, truth: GroundTruth, beams: int, cle
     return scan.scaled(truth.meters_per_pixel, "m")
 
 
+def building_scan_at_truth(world, pose_m: Pose2D, beams: int) -> Scan:
+    """The building's own virtual scan at the true pose (world metres), in metres: its walls on the world
+    grid (``World.free``, no furniture), the beams turned with the true heading.  Where the walls really
+    are; in an as-built world the drawing's scan (:func:`floorplan_scan_at_truth`) is off by the as-built
+    error, so an estimator's bias against the walls is measured against this one."""
+    s = world.meters_per_pixel                   # the world grid's cell (m)
+    scan = virtual_scans(world.free, np.array([[pose_m.x / s, pose_m.y / s]]), beams,
+                         headings=np.array([pose_m.theta]))[0]
+    return scan.scaled(s, "m")
+
+
 def iou_with_floorplan(scan_m: Scan, plan: Floorplan, truth: GroundTruth, clearance=None) -> float:
     """IoU of a robot scan (metres, sensor frame) with the floorplan's virtual scan at the true pose."""
     return scan_iou(scan_m, ORIGIN, floorplan_scan_at_truth(plan, truth, scan_m.beams, clearance), ORIGIN)

@@ -125,6 +125,14 @@ class Environment:
             raise FpreproError(f"unknown scene {name!r}; the catalogue has {', '.join(sorted(self.scenes))}")
         return self.scenes[name]
 
+    def with_asbuilt(self, aspect_error: float = 0.0, wall_shift_m: float = 0.0) -> "Environment":
+        """Every scene's building at this as-built error (each keeps its seed and correlation length);
+        the defaults, zero: the exact extrusion of every drawing, as before the as-built default."""
+        scenes = {n: replace(s, asbuilt=check_asbuilt(replace(s.asbuilt, aspect_error=float(aspect_error),
+                                                                wall_shift_m=float(wall_shift_m)), n))
+                  for n, s in self.scenes.items()}
+        return replace(self, scenes=scenes)
+
     @property
     def evaluation_scenes(self) -> list[str]:
         return [n for n, s in self.scenes.items() if s.evaluation]
