@@ -275,3 +275,18 @@ def test_the_driver_reaches_a_dead_end_the_route_visits_before_it_turns_back():
         nearest = min(nearest, float(np.hypot(pose.x - out[-1, 0], pose.y - out[-1, 1])))
     assert done, "the driver should come back to the route's end"
     assert nearest < 0.15, f"the driver turned back {nearest:.2f} m short of the dead end"
+
+
+def test_the_driver_is_done_at_a_route_end_whose_last_point_is_doubled():
+    """The last leg of a route ending on a point that is also the one before it (stop 25: on hm3d_5's full
+    route in the empty exact world the driver turned on the spot at the route's end for 1800 frames, until
+    the recording's frame limit)."""
+    path = np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    follower = PathFollower(path, lookahead=0.35)
+    pose = Pose2D(0.0, 0.0, 0.0)
+    for _ in range(100):
+        v, w, done = follower.command(pose)
+        if done:
+            break
+        pose = Pose2D(pose.x + 0.1 * v * np.cos(pose.theta), pose.y + 0.1 * v * np.sin(pose.theta), pose.theta + 0.1 * w)
+    assert done and np.hypot(pose.x - 1.0, pose.y) < 0.15

@@ -98,6 +98,9 @@ class PathFollower:
         self.path = np.asarray(self.path, float).reshape(-1, 2)
         if len(self.path) == 0:
             raise FpreproError("PathFollower needs a path with at least one point")
+        # a leg's end and the next leg's start coincide: one point each, or the nearest-point search stops on
+        # the first of two and a route that ends on a repeated point is never done (it turned on the spot)
+        self.path = self.path[np.r_[True, np.hypot(*np.diff(self.path, axis=0).T) > 1e-9]]
         self._along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(self.path, axis=0).T))]
 
     def command(self, pose: Pose2D) -> tuple[float, float, bool]:
@@ -120,8 +123,6 @@ class PathFollower:
         """The first point after the one the robot is at where the path turns back on itself (a dead end the
         route visits and leaves the way it came); the driver goes to it before it aims beyond it, or pure
         pursuit would aim at the way back from short of the tip and turn on the spot there."""
-        seg = np.diff(self.path[self.index:], axis=0)
-        moving = np.flatnonzero(np.hypot(*seg.T) > 1e-9)       # a leg's end and the next leg's start coincide
-        s = seg[moving]
+        s = np.diff(self.path[self.index:], axis=0)              # no zero-length segments (__post_init__)
         back = np.flatnonzero(np.einsum("ij,ij->i", s[:-1], s[1:]) < 0)
-        return self.index + int(moving[back[0] + 1]) if back.size else len(self.path) - 1
+        return self.index + int(back[0] + 1) if back.size else len(self.path) - 1
