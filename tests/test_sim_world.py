@@ -4,6 +4,7 @@ import pybullet as pb
 import pytest
 from scipy import ndimage
 
+from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D
 from fprepro.geometry import compose_pose
@@ -12,7 +13,6 @@ from fprepro.sim.config import OdometryNoise, floorplan_for, load_environment
 from fprepro.sim.driver import PathFollower
 from fprepro.sim.lidar import BACKENDS, MAX_BATCH, Lidar, cast_batch, world_caster
 from fprepro.sim.robot import Robot, sample_odometry
-from fprepro.errors import FpreproError
 from fprepro.sim.simulation import make_simulation, scene_simulation
 from fprepro.sim.world import ClutterPiece, build_world, configuration_space, place_clutter, wall_segments
 
@@ -165,7 +165,8 @@ def test_a_start_under_furniture_moves_beside_it_and_a_start_in_a_wall_is_refuse
     plan = Floorplan(np.ones((H_PX, W_PX), bool), "box")
     table = ClutterPiece("table", False, 1.5, 1.5, 2.5, 2.5, 0.75)           # over the start at (2 m, 2 m)
     with make_simulation(plan, S, Pose2D(100.0, 100.0, 0.3), pieces=[table]) as sim:
-        x, y, th = sim.ground_truth().pose.x, sim.ground_truth().pose.y, sim.ground_truth().pose.theta
+        p = sim.ground_truth().pose
+        x, y, th = p.x, p.y, p.theta
         r = load_environment().robot.radius
         assert not sim.robot.collides(sim.robot.pose) and th == pytest.approx(0.3)
         assert not (1.5 - r < x < 2.5 + r and 1.5 - r < y < 2.5 + r)        # beside the table ...

@@ -45,10 +45,8 @@ def building_scan_at_truth(world, pose_m: Pose2D, beams: int) -> Scan:
     grid (``World.free``, no furniture), the beams turned with the true heading.  Where the walls really
     are; in an as-built world the drawing's scan (:func:`floorplan_scan_at_truth`) is off by the as-built
     error, so an estimator's bias against the walls is measured against this one."""
-    s = world.meters_per_pixel                   # the world grid's cell (m)
-    scan = virtual_scans(world.free, np.array([[pose_m.x / s, pose_m.y / s]]), beams,
-                         headings=np.array([pose_m.theta]))[0]
-    return scan.scaled(s, "m")
+    building = Floorplan(world.free, world.plan.name)   # the world grid: cells of meters_per_pixel metres
+    return floorplan_scan_at_truth(building, GroundTruth(pose_m, world.meters_per_pixel, world.plan.name), beams)
 
 
 def iou_with_floorplan(scan_m: Scan, plan: Floorplan, truth: GroundTruth, clearance=None) -> float:
