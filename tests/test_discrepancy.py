@@ -35,6 +35,23 @@ def test_tasks_cover_every_row_world_and_seed():
         dq.localization_row("SLAM")
 
 
+def test_the_full_design_on_the_quick_routes_is_a_run_of_its_own():
+    env = sweep.load_environment()
+    tasks = sweep.make_tasks("discrepancy", "quick", seeds=3, design="full")
+    rows = dq.LOCALIZATION_ROWS + dq.NAVIGATION_ROWS
+    assert len(tasks) == 3 * len(env.evaluation_scenes) * len(dq.design_points("full")) * len(rows)
+    assert {t.profile for t in tasks} == {"quick"} and {t.discrepancy for t in tasks} == set(dq.design_points("full"))
+    nav = next(t for t in tasks if t.navigation)
+    assert sweep._task_routes(nav, env) == sweep.scene_routes(nav.scene, "quick", env)[:dq.PROFILE_NAV_ROUTES["quick"]]
+    own = sweep.run_csv("discrepancy", "quick", 3, design="full")
+    assert own != sweep.run_csv("discrepancy", "quick", 3) == sweep.run_csv("discrepancy", "quick", 3, design="quick")
+    assert "full-design" in own.name
+    with pytest.raises(FpreproError, match="discrepancy sweep's"):
+        sweep.make_tasks("table2", "quick", design="full")
+    with pytest.raises(FpreproError, match="unknown discrepancy design"):
+        sweep.make_tasks("discrepancy", "quick", design="medium")
+
+
 def test_scene_env_changes_only_that_scenes_world():
     env = sweep.load_environment()
     e = dq.scene_env(env, "hm3d_1", (0.1, 0.05, 0.06), seed=42)

@@ -125,7 +125,8 @@ def test_swapped_stage_is_never_mistaken_for_the_kit():
 
 
 def test_sweep_command_line_rejects_bad_arguments_in_one_line():
-    for args, msg in ((["--seeds", "0"], "--seeds"), (["--workers", "0"], "--workers"), (["--out", "x.txt"], ".csv")):
+    for args, msg in ((["--seeds", "0"], "--seeds"), (["--workers", "0"], "--workers"), (["--out", "x.txt"], ".csv"),
+                      (["--design", "full"], "--design")):
         p = subprocess.run([sys.executable, "-m", "fprepro", "sweep", "--experiment", "scale", *args],
                            capture_output=True, text=True, cwd=REPO)
         assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -1,7 +1,7 @@
 """``python -m fprepro sweep``: an experiment's episodes as independent tasks on Dask (:mod:`fprepro.eval.sweep`).
 
-``sweep --experiment table2|table3|scale|kidnap [--profile quick|full] [--seeds N] [--root-seed R]
-[--scheduler ADDRESS] [--workers W] [--out FILE]`` writes the tidy CSV (one row per episode) to ``FILE``
+``sweep --experiment table2|table3|scale|kidnap|discrepancy [--profile quick|full] [--seeds N] [--root-seed R]
+[--design quick|full] [--scheduler ADDRESS] [--workers W] [--out FILE]`` writes the tidy CSV (one row per episode) to ``FILE``
 (default ``results/sweeps/EXPERIMENT_PROFILE_seedsN_rootR.csv``), the table computed from it beside it as
 JSON, and for ``scale`` and ``kidnap`` its figure under ``results/figures/``.
 """
@@ -27,6 +27,9 @@ def add_commands(sub) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing cluster, e.g. tcp://host:8786")
     p.add_argument("--workers", type=int, default=2, metavar="W", help="LocalCluster worker processes (default 2); "
                    "1 runs the episodes in this process")
+    p.add_argument("--design", choices=("quick", "full"), default=None,
+                   help="discrepancy only: its worlds and scenes (default: the profile's); "
+                        "--profile quick --design full: the full design on the quick routes")
     p.add_argument("--out", default=None, metavar="FILE", help="the tidy CSV (its table goes beside it as .json)")
     p.set_defaults(func=run_sweep)
 
@@ -38,13 +41,16 @@ def run_sweep(args) -> int:
         raise FpreproError(f"--workers must be at least 1, got {args.workers}")
     if args.out is not None and Path(args.out).suffix != ".csv":
         raise FpreproError(f"--out must name a .csv file, got {args.out}")
+    if args.design is not None and args.experiment != "discrepancy":
+        raise FpreproError(f"--design is the discrepancy sweep's (its worlds); {args.experiment} has none")
     from fprepro.eval import sweep   # heavy: torch, pybullet, dask
     t0 = time.time()
     table, rows = sweep.run_experiment(args.experiment, args.profile, args.seeds, args.root, None, args.workers,
-                                       args.scheduler, progress=True, out=args.out)
+                                       args.scheduler, progress=True, out=args.out, design=args.design)
     table["seconds"] = round(time.time() - t0, 1)
     table["workers"] = "scheduler " + args.scheduler if args.scheduler else args.workers
-    csv_path = Path(args.out) if args.out else sweep.result_paths(args.experiment, args.profile, args.seeds, args.root)[0]
+    csv_path = Path(args.out) if args.out else sweep.run_csv(args.experiment, args.profile, args.seeds, args.root,
+                                                             design=args.design)
     csv_path.with_suffix(".json").write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
     figure = sweep.write_figure(args.experiment, table)
     print(f"{args.experiment}: {len(rows)} episode rows in {table['seconds']:.0f} s "

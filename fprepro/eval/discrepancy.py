@@ -16,6 +16,11 @@ Li et al. with it, ours with the paper's and the kit's filter -- the names of Ta
 four methods in the paper's setting -- the paper's planners -- and ours in the kit's).  Each (scene, seed,
 world) has its own seeded clutter and wall shifts (seeded by the episode's seed).  The quick profile is
 CI-sized: two values per axis, one scene, one seed, one short route per navigation episode.
+
+The sweep's **design** (which worlds: the axis values, and which scenes) is the profile's unless chosen
+apart from it (``sweep --design full``): the quick profile's routes through the full design's worlds is a
+three-seed sweep that fits a 2-core session (about 1.5 h); the full profile's routes through them about
+4.6 h on two workers (measured cost per world: ~140 s of one core on quick routes, ~460 s on full ones).
 """
 from __future__ import annotations
 
@@ -44,11 +49,21 @@ FAIL_ATE_M = 1.0        # a localization method has stopped working once its ATE
 FAIL_SR = 0.5           # a navigation method has stopped working once its SR falls below this (an assumption)
 
 
-def design_points(profile: str) -> list[tuple[float, float, float]]:
-    """``(clutter density, aspect error, wall shift m)`` of every world: the clutter axis with an exact
-    drawing, then the as-built axis without furniture (the shared centre once)."""
-    clutter = QUICK_CLUTTER if profile == "quick" else CLUTTER_DENSITIES
-    levels = QUICK_ASBUILT if profile == "quick" else ASBUILT_LEVELS
+DESIGNS = ("quick", "full")
+
+
+def check_design(design: str) -> str:
+    if design not in DESIGNS:
+        raise FpreproError(f"unknown discrepancy design {design!r}; use one of {', '.join(DESIGNS)}")
+    return design
+
+
+def design_points(design: str) -> list[tuple[float, float, float]]:
+    """``(clutter density, aspect error, wall shift m)`` of every world of a design (``quick`` or ``full``,
+    by default the profile's): the clutter axis with an exact drawing, then the as-built axis without
+    furniture (the shared centre once)."""
+    clutter = QUICK_CLUTTER if check_design(design) == "quick" else CLUTTER_DENSITIES
+    levels = QUICK_ASBUILT if design == "quick" else ASBUILT_LEVELS
     points = [(float(c), 0.0, 0.0) for c in clutter] + [(0.0, float(a), float(w)) for a, w in levels]
     return list(dict.fromkeys(points))
 
@@ -230,7 +245,9 @@ def draw_discrepancy(table: dict):
             else:
                 ax.set_ylim(-0.05, 1.05)
             ax.legend(fontsize=7)
-    fig.suptitle(f"Floorplan discrepancy ({table['profile']} profile, {table['seeds']} seed(s), "
+    design = table.get("design", table["profile"])
+    fig.suptitle(f"Floorplan discrepancy ({table['profile']} profile's routes, {design} design: "
+                 f"{len(design_points(design))} worlds, {table['seeds']} seed(s), "
                  f"{', '.join(table['scenes'])})")
     fig.tight_layout()
     return fig

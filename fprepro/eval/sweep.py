@@ -98,7 +98,8 @@ def episode_seeds(n: int, root: int = 0) -> list[int]:
     return [int(child.generate_state(1)[0]) for child in np.random.SeedSequence(root).spawn(n)]
 
 
-def experiment_scenes(experiment: str, profile: str, env: Environment, scenes=None) -> tuple[str, ...]:
+def experiment_scenes(experiment: str, profile: str, env: Environment, scenes=None,
+                      design: str | None = None) -> tuple[str, ...]:
     if scenes:
         return tuple(scenes)
     if experiment == "table2":
@@ -106,14 +107,15 @@ def experiment_scenes(experiment: str, profile: str, env: Environment, scenes=No
     if experiment == "table3":
         return PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
     if experiment == "discrepancy":
-        return discrepancy.PROFILE_SCENES[profile] or tuple(env.evaluation_scenes)
+        return discrepancy.PROFILE_SCENES[design or profile] or tuple(env.evaluation_scenes)
     return tuple(env.evaluation_scenes)
 
 
 def make_tasks(experiment: str, profile: str = "quick", seeds: int = 1, root: int = 0, scenes=None,
-               env: Environment | None = None, rows=None) -> list[EpisodeTask]:
+               env: Environment | None = None, rows=None, design: str | None = None) -> list[EpisodeTask]:
     """Every episode of ``experiment`` (see the module docstring), seed-major, then scene, then row
-    (``rows``: only these rows of the table)."""
+    (``rows``: only these rows of the table; ``design``: the discrepancy sweep's worlds and scenes, by
+    default the profile's, :func:`fprepro.eval.discrepancy.design_points`)."""
     if experiment not in EXPERIMENTS:
         raise FpreproError(f"unknown experiment {experiment!r}; use one of {', '.join(EXPERIMENTS)}")
     if profile not in ("quick", "full"):
@@ -128,10 +130,12 @@ def make_tasks(experiment: str, profile: str = "quick", seeds: int = 1, root: in
         if unknown:
             raise FpreproError(f"no row {sorted(unknown)} in {experiment}; its rows: {[r for r, _ in table_rows]}")
         table_rows = [(r, p) for r, p in table_rows if r in rows]
-    points = discrepancy.design_points(profile) if experiment == "discrepancy" else [None]
+    if design is not None and experiment != "discrepancy":
+        raise FpreproError(f"a design (its worlds) is the discrepancy sweep's; {experiment} has none")
+    points = discrepancy.design_points(design or profile) if experiment == "discrepancy" else [None]
     return [EpisodeTask(experiment, profile, sc, row, i, seed, param, point)
             for i, seed in enumerate(episode_seeds(seeds, root))
-            for sc in experiment_scenes(experiment, profile, env, scenes) for point in points
+            for sc in experiment_scenes(experiment, profile, env, scenes, design) for point in points
             for row, param in table_rows]
 
 
@@ -249,10 +253,9 @@ def run_task(task: EpisodeTask, cache: SetupCache | None = None) -> tuple[list[d
         return [_tidy({**base, **_localization_row(task, cache)})], None
     row = table3_row(task.row)
     prepared = cache.prepared_floorplan(cache.env.scene(task.scene).source) if row.pose == "estimated" else None
-    env, routes = cache.env, scene_routes(task.scene, task.profile, cache.env)
+    env, routes = cache.env, _task_routes(task, cache.env)
     if task.discrepancy is not None:
         env = discrepancy.scene_env(cache.env, task.scene, task.discrepancy, task.seed)
-        routes = routes[:discrepancy.PROFILE_NAV_ROUTES[task.profile]]
     results = run_episodes(task.scene, row.method, routes, task.seed, env, pose=row.pose, interpreter=cache.interpreter,
                            encoder=cache.encoder_override, prepared=prepared, preset=row.preset)
     return [_tidy({**base, "route": i, **r.summary()}) for i, r in enumerate(results)], results
@@ -321,9 +324,15 @@ def expected_seconds(task: EpisodeTask, env: Environment) -> float:
     if task.navigation:
         pose = table3_row(task.row).pose
         metres = sum(float(np.hypot(g[0] - s[0], g[1] - s[1])) * env.scene(task.scene).true_meters_per_pixel
-                     for s, g in scene_routes(task.scene, task.profile, env))
+                     for s, g in _task_routes(task, env))
         return NAV_SETUP_S + metres * NAV_SECONDS_PER_M * (NAV_ESTIMATED_FACTOR if pose == "estimated" else 1.0)
     return PROFILE_FRAMES[task.profile] * REPLAY_SECONDS_PER_FRAME.get(_replay_method(task), 0.003)
+
+
+def _task_routes(task: EpisodeTask, env: Environment) -> list:
+    """The routes a navigation task drives (a discrepancy-sweep task: the first of them, chained)."""
+    routes = scene_routes(task.scene, task.profile, env)
+    return routes if task.discrepancy is None else routes[:discrepancy.PROFILE_NAV_ROUTES[task.profile]]
 
 
 def _replay_method(task: EpisodeTask) -> str:
@@ -715,10 +724,20 @@ def result_paths(experiment: str, profile: str, seeds: int, root: int = 0, tag: 
     return d / f"{stem}.csv", d / f"{stem}.json"
 
 
+def run_csv(experiment: str, profile: str, seeds: int, root: int = 0, swapped: str = "", rows=None,
+            design: str | None = None) -> Path:
+    """The tidy CSV of a run (:func:`result_paths`, tagged by a swapped stage, the rows and a discrepancy
+    design that is not the profile's)."""
+    design = None if design == profile else design
+    tag = "-".join(filter(None, [swapped, config_hash(sorted(rows))[:6] if rows is not None else "",
+                                 f"{design}-design" if design else ""]))
+    return result_paths(experiment, profile, seeds, root, tag)[0]
+
+
 def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root: int = 0, scenes=None,
                    workers: int = 1, scheduler: str | None = None, progress=None, cache: SetupCache | None = None,
                    keep: dict | None = None, reuse: bool = False, out: Path | str | None = None,
-                   rows=None) -> tuple[dict, list[dict]]:
+                   rows=None, design: str | None = None) -> tuple[dict, list[dict]]:
     """``experiment``'s table and its tidy rows (serial with ``workers=1``, else on Dask).
 
     The rows are written to ``out`` (default :func:`result_paths`), with the kit's version
@@ -726,14 +745,15 @@ def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root
     file is there from the same version of the kit and the same tasks (``keep`` needs the episodes
     themselves, so it always runs).  A run that is stopped part-way leaves a :class:`Checkpoint`
     (``out`` + ``.partial``); the next run of the same version takes its finished tasks from there.
-    ``rows``: only these rows of the table."""
+    ``rows``: only these rows of the table; ``design``: the discrepancy sweep's worlds, when not the
+    profile's (:func:`make_tasks`; the file names and the table say which)."""
+    design = None if design == profile else design
     swapped = cache.signature() if cache is not None else ""
     if swapped and (workers > 1 or scheduler):
         raise FpreproError("a swapped stage (SetupCache with its own encoder, interpreter or environment) runs "
                            "in this process only; use workers=1")
-    tasks = make_tasks(experiment, profile, seeds, root, scenes, cache.env if cache is not None else None, rows)
-    tag = "-".join(filter(None, [swapped, config_hash(sorted(rows))[:6] if rows is not None else ""]))
-    csv_path = Path(out) if out else result_paths(experiment, profile, seeds, root, tag)[0]
+    tasks = make_tasks(experiment, profile, seeds, root, scenes, cache.env if cache is not None else None, rows, design)
+    csv_path = Path(out) if out else run_csv(experiment, profile, seeds, root, swapped, rows, design)
     stamp = csv_path.with_name(csv_path.name + ".version")
     version = run_version(tasks, swapped)
     if reuse and keep is None and csv_path.exists() and stamp.exists() and stamp.read_text() == version:
@@ -746,6 +766,8 @@ def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root
         checkpoint.remove()
     table = table_from_rows(experiment, tidy)
     table["root_seed"] = root
+    if experiment == "discrepancy":
+        table["design"] = design or profile
     return table, tidy
 
 
@@ -794,6 +816,8 @@ def write_figure(experiment: str, table: dict) -> Path | None:
             "discrepancy": discrepancy.draw_discrepancy}.get(experiment)
     if draw is None:
         return None
-    path = results_dir("figures") / f"sweep_{experiment}_{table['profile']}.png"
+    design = table.get("design", table["profile"])
+    path = results_dir("figures") / (f"sweep_{experiment}_{table['profile']}"
+                                     + (f"_{design}-design" if design != table["profile"] else "") + ".png")
     draw(table).savefig(path, dpi=110)
     return path
