@@ -1,5 +1,7 @@
 """The floorplan-discrepancy sweep (fprepro.eval.discrepancy, beyond the paper): its tasks, its table and
 its answers, from hand-made tidy rows with known values; and one real localization episode of it."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -50,6 +52,35 @@ def test_the_full_design_on_the_quick_routes_is_a_run_of_its_own():
         sweep.make_tasks("table2", "quick", design="full")
     with pytest.raises(FpreproError, match="unknown discrepancy design"):
         sweep.make_tasks("discrepancy", "quick", design="medium")
+
+
+def test_the_sweeps_furniture_keeps_clear_of_every_route_place():
+    """Found in the sweep: hm3d_1's first navigation goal lay under a piece of furniture at every clutter
+    density of seed index 0, so every planner that aims at the goal timed out."""
+    from scipy import ndimage
+    from fprepro.floorplan.sources import open_floorplan
+    from fprepro.paths import REPO
+    from fprepro.sim.world import clutter_mask, place_clutter
+    env = sweep.load_environment()
+    seed = sweep.episode_seeds(1)[0]
+    sc = dq.scene_env(env, "hm3d_1", (0.10, 0.0, 0.0), seed).scene("hm3d_1")
+    places = np.array(dq.route_places(env, "hm3d_1"))
+    assert sc.clutter.keep_clear_m == dq.KEEP_CLEAR_M and len(places) == len(sc.clutter.keep_clear_px) >= 8
+    assert tuple(dq.paper_routes("hm3d_1")[0][1]) in sc.clutter.keep_clear_px
+    plan = open_floorplan(sc.source, base=REPO)
+    s = sc.true_meters_per_pixel
+    def clearance_at_places(spec):
+        pieces = place_clutter(plan.free, s, env.robot.radius, spec)
+        d = ndimage.distance_transform_edt(~clutter_mask(pieces, s, plan.free.shape)) * s
+        return pieces, d[places[:, 1].astype(int), places[:, 0].astype(int)]
+    pieces, d = clearance_at_places(sc.clutter)
+    assert pieces and d.min() >= dq.KEEP_CLEAR_M - s, d
+    free_for_all = replace(sc.clutter, keep_clear_px=())
+    _, d_any = clearance_at_places(free_for_all)
+    assert d_any.min() < dq.KEEP_CLEAR_M                    # without it, a piece stands on a route place
+    # no places to keep clear: the placement of every other world is unchanged
+    assert place_clutter(plan.free, s, env.robot.radius, replace(sc.clutter, keep_clear_px=(), keep_clear_m=0.0)) == \
+        place_clutter(plan.free, s, env.robot.radius, free_for_all)
 
 
 def test_scene_env_changes_only_that_scenes_world():

@@ -30,7 +30,7 @@ import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.eval.localization import TABLE2_ROWS
-from fprepro.eval.navigation import TABLE3_ROWS
+from fprepro.eval.navigation import TABLE3_ROWS, paper_routes
 from fprepro.sim.config import AsBuiltSpec, Environment
 
 CLUTTER_DENSITIES = (0.0, 0.03, 0.06, 0.10, 0.15)
@@ -45,6 +45,7 @@ LOCALIZATION_ROWS = tuple((r[0], r[1], r[2], r[3]) for r in TABLE2_ROWS if r[0] 
     + (("Li et al. (s=1.0)", "li", 1.0, None),)
 NAVIGATION_ROWS = tuple(r for r in TABLE3_ROWS
                         if r.pose == "truth" and (r.preset == "paper" or r.label == "Ours (F + W Node)"))
+KEEP_CLEAR_M = 0.75     # no furniture within this of a place a route starts, ends or visits (a goal on open floor)
 FAIL_ATE_M = 1.0        # a localization method has stopped working once its ATE exceeds this (an assumption)
 FAIL_SR = 0.5           # a navigation method has stopped working once its SR falls below this (an assumption)
 
@@ -73,9 +74,20 @@ def scene_env(env: Environment, scene: str, point: tuple[float, float, float], s
     seeded by ``seed``."""
     clutter, aspect, shift = point
     sc = env.scene(scene)
-    world = replace(sc, clutter=replace(sc.clutter, density=clutter, seed=int(seed)),
+    world = replace(sc, clutter=replace(sc.clutter, density=clutter, seed=int(seed), keep_clear_px=route_places(env, scene),
+                                        keep_clear_m=KEEP_CLEAR_M),
                     asbuilt=AsBuiltSpec(aspect, shift, sc.asbuilt.wall_shift_length_m, int(seed)))
     return replace(env, scenes={**env.scenes, scene: world})
+
+
+def route_places(env: Environment, scene: str) -> tuple[tuple[float, float], ...]:
+    """Where the sweep's routes of ``scene`` start, end or pass (drawing pixels): the localization route's
+    places and the navigation routes' starts and goals, in every profile.  The scene's own furniture
+    (Table II and III) is placed around them; the sweep's furniture, seeded anew per world, keeps
+    ``KEEP_CLEAR_M`` away from them, so a goal never lies under a piece."""
+    nav = paper_routes(scene)[:max(PROFILE_NAV_ROUTES.values())]
+    points = [tuple(p) for p in env.scene(scene).route] + [tuple(p) for r in nav for p in r]
+    return tuple((float(x), float(y)) for x, y in dict.fromkeys(points))
 
 
 def is_navigation_row(row: str) -> bool:

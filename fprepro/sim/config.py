@@ -52,7 +52,9 @@ class FurnitureKind:
 
 @dataclass(frozen=True)
 class ClutterSpec:
-    """How much clutter, of which kinds, from which seed."""
+    """How much clutter, of which kinds, from which seed; ``keep_clear_px``: drawing points (pixels) no piece
+    stands within ``keep_clear_m`` of (where a route starts, ends or passes: a goal is a place on open
+    floor, never under a sofa; none by default)."""
 
     seed: int = 0
     density: float = 0.06
@@ -60,6 +62,8 @@ class ClutterSpec:
     wall_gap: float = 0.03
     attempts: int = 400
     kinds: tuple[FurnitureKind, ...] = ()
+    keep_clear_px: tuple[tuple[float, float], ...] = ()
+    keep_clear_m: float = 0.0
 
 
 @dataclass(frozen=True)

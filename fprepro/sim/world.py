@@ -230,6 +230,7 @@ class _Placer:
     nearest: np.ndarray = field(init=False)
     room_cells: np.ndarray = field(init=False)
     dist: np.ndarray = field(init=False)
+    clear: np.ndarray | None = field(init=False)     # cells no piece may cover (ClutterSpec.keep_clear_px)
 
     def __post_init__(self):
         occ = np.pad(~self.free, 1, constant_values=True)
@@ -241,6 +242,7 @@ class _Placer:
         self.taken = np.zeros_like(self.free)
         self.wall_cells = np.flatnonzero(self.free & (self.dist <= 1.5))
         self.room_cells = np.flatnonzero(self.cspace)
+        self.clear = _discs(self.free.shape, self.spec.keep_clear_px, self.spec.keep_clear_m / self.s)
 
     def _against_wall(self, length: float, depth: float):
         if not self.wall_cells.size:
@@ -278,6 +280,8 @@ class _Placer:
                 or rows.stop * self.s < piece.y1 or cols.stop * self.s < piece.x1):
             return False
         pad = int(np.ceil(self.radius_px)) + 1
+        if self.clear is not None and self.clear[rows, cols].any():
+            return False
         if not self.free[rows, cols].all() or self.taken[max(rows.start - 2, 0):rows.stop + 2,
                                                          max(cols.start - 2, 0):cols.stop + 2].any():
             return False
@@ -330,6 +334,17 @@ def carry_clutter(pieces: list[ClutterPiece], free: np.ndarray, frame: Floorplan
         if placer.try_place(q):
             out.append(q)
     return out
+
+
+def _discs(shape: tuple[int, int], centres_px, radius_px: float) -> np.ndarray | None:
+    """Cells within ``radius_px`` of the cell of a centre ``(x, y)`` (pixels); None without centres."""
+    if not len(centres_px) or radius_px <= 0:
+        return None
+    cells = np.floor(np.asarray(centres_px, float).reshape(-1, 2)).astype(int)
+    cells = cells[(cells >= 0).all(axis=1) & (cells[:, 0] < shape[1]) & (cells[:, 1] < shape[0])]
+    seeds = np.ones(shape, bool)
+    seeds[cells[:, 1], cells[:, 0]] = False
+    return ndimage.distance_transform_edt(seeds) <= radius_px
 
 
 def place_clutter(free: np.ndarray, meters_per_pixel: float, robot_radius: float,
