@@ -140,3 +140,13 @@ def test_a_real_discrepancy_episode_runs_in_its_as_built_world():
     setup = cache.setup(*sweep._setup_key(task))
     assert setup.rec.truth.frame.aspect_error == pytest.approx(0.10)
     assert setup.rec.truth.meters_per_pixel == pytest.approx(setup.rec.truth.frame.mean_scale)
+
+
+def test_achieved_clutter_is_what_the_placer_covered():
+    env = sweep.load_environment()
+    table = {"scenes": ["hm3d_1"], "localization": {"AMCL (s=1.0)": {"clutter": [{"value": 0.0}, {"value": 0.03}],
+                                                                      "asbuilt": [{"value": 0.0}]}}}
+    got = dq.achieved_clutter(env, table, sweep.episode_seeds(2))
+    assert set(got) == {0.03}
+    placed, spread = got[0.03]
+    assert 0.03 <= placed < 0.045 and spread >= 0.0      # pieces are added until the share reaches the density

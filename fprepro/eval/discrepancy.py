@@ -90,6 +90,29 @@ def route_places(env: Environment, scene: str) -> tuple[tuple[float, float], ...
     return tuple((float(x), float(y)) for x, y in dict.fromkeys(points))
 
 
+def achieved_clutter(env: Environment, table: dict, seeds: list[int]) -> dict:
+    """Per swept clutter density: the share of the free floor the placer covered (mean and std over the
+    table's scenes and ``seeds``; evaluator side).  Below the density asked for where no further piece fits
+    without cutting off a room (:func:`fprepro.sim.world.place_clutter`)."""
+    from fprepro.floorplan.sources import open_floorplan    # evaluator side: the drawing and the placer
+    from fprepro.paths import REPO
+    from fprepro.sim.world import place_clutter
+    levels = sorted({c for axes in table["localization"].values() for c in
+                     (p["value"] for p in axes.get("clutter", []))} - {0.0})
+    out = {}
+    for c in levels:
+        shares = []
+        for scene in table["scenes"]:
+            plan = open_floorplan(env.scene(scene).source, base=REPO)
+            for seed in seeds:
+                sc = scene_env(env, scene, (c, 0.0, 0.0), seed).scene(scene)
+                s = sc.true_meters_per_pixel
+                pieces = place_clutter(plan.free, s, env.robot.radius, sc.clutter)
+                shares.append(sum(p.area for p in pieces) / (plan.free.sum() * s * s))
+        out[c] = (float(np.mean(shares)), float(np.std(shares)))
+    return out
+
+
 def is_navigation_row(row: str) -> bool:
     return any(r[0] == row for r in NAVIGATION_ROWS)
 
