@@ -75,6 +75,19 @@ def test_the_sweeps_furniture_keeps_clear_of_every_route_place():
         return pieces, d[places[:, 1].astype(int), places[:, 0].astype(int)]
     pieces, d = clearance_at_places(sc.clutter)
     assert pieces and d.min() >= dq.KEEP_CLEAR_M - s, d
+    # the first route stays drivable with room to spare: start and goal in one part of the configuration
+    # space of the robot's radius plus the passage margin (without it, hm3d_9's first route at this seed is
+    # reachable only through a gap one pixel wider than the robot, and every planner timed out)
+    for scene in ("hm3d_1", "hm3d_9"):
+        w = dq.scene_env(env, scene, (0.10, 0.0, 0.0), seed).scene(scene)
+        p9 = open_floorplan(w.source, base=REPO)
+        s9 = w.true_meters_per_pixel
+        for spec, drivable in ((w.clutter, True), (replace(w.clutter, passage_margin_m=0.0), scene == "hm3d_1")):
+            free = p9.free & ~clutter_mask(place_clutter(p9.free, s9, env.robot.radius, spec), s9, p9.free.shape)
+            parts, _ = ndimage.label(ndimage.distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1] * s9
+                                     > env.robot.radius + dq.PASSAGE_MARGIN_M)
+            (x0, y0), (x1, y1) = dq.paper_routes(scene)[0]
+            assert (parts[int(y0), int(x0)] == parts[int(y1), int(x1)] != 0) == drivable, (scene, spec.passage_margin_m)
     free_for_all = replace(sc.clutter, keep_clear_px=())
     _, d_any = clearance_at_places(free_for_all)
     assert d_any.min() < dq.KEEP_CLEAR_M                    # without it, a piece stands on a route place

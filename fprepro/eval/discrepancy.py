@@ -14,7 +14,10 @@ Rows: localization (:data:`LOCALIZATION_ROWS`, on the recording of each world: A
 Li et al. with it, ours with the paper's and the kit's filter -- the names of Table II) and navigation
 (:data:`NAVIGATION_ROWS`, from :data:`fprepro.eval.navigation.TABLE3_ROWS` with the ground-truth pose: the
 four methods in the paper's setting -- the paper's planners -- and ours in the kit's).  Each (scene, seed,
-world) has its own seeded clutter and wall shifts (seeded by the episode's seed).  The quick profile is
+world) has its own seeded clutter and wall shifts (seeded by the episode's seed); the sweep's furniture keeps
+clear of the routes' places (:func:`route_places`) and leaves passages ``PASSAGE_MARGIN_M`` wider per side
+than the robot, so that a goal is always drivable to (without the margin, a passage one pixel wider than the
+robot counted as reachable, and every planner timed out there alike).  The quick profile is
 CI-sized: two values per axis, one scene, one seed, one short route per navigation episode.
 
 The sweep's **design** (which worlds: the axis values, and which scenes) is the profile's unless chosen
@@ -46,6 +49,7 @@ LOCALIZATION_ROWS = tuple((r[0], r[1], r[2], r[3]) for r in TABLE2_ROWS if r[0] 
 NAVIGATION_ROWS = tuple(r for r in TABLE3_ROWS
                         if r.pose == "truth" and (r.preset == "paper" or r.label == "Ours (F + W Node)"))
 KEEP_CLEAR_M = 0.75     # no furniture within this of a place a route starts, ends or visits (a goal on open floor)
+PASSAGE_MARGIN_M = 0.10  # passages between the pieces keep this much room per side beyond the robot's radius
 FAIL_ATE_M = 1.0        # a localization method has stopped working once its ATE exceeds this (an assumption)
 FAIL_SR = 0.5           # a navigation method has stopped working once its SR falls below this (an assumption)
 
@@ -75,7 +79,7 @@ def scene_env(env: Environment, scene: str, point: tuple[float, float, float], s
     clutter, aspect, shift = point
     sc = env.scene(scene)
     world = replace(sc, clutter=replace(sc.clutter, density=clutter, seed=int(seed), keep_clear_px=route_places(env, scene),
-                                        keep_clear_m=KEEP_CLEAR_M),
+                                        keep_clear_m=KEEP_CLEAR_M, passage_margin_m=PASSAGE_MARGIN_M),
                     asbuilt=AsBuiltSpec(aspect, shift, sc.asbuilt.wall_shift_length_m, int(seed)))
     return replace(env, scenes={**env.scenes, scene: world})
 

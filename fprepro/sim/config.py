@@ -54,7 +54,9 @@ class FurnitureKind:
 class ClutterSpec:
     """How much clutter, of which kinds, from which seed; ``keep_clear_px``: drawing points (pixels) no piece
     stands within ``keep_clear_m`` of (where a route starts, ends or passes: a goal is a place on open
-    floor, never under a sofa; none by default)."""
+    floor, never under a sofa; none by default); ``passage_margin_m``: the room to spare (m, per side) that the
+    passages between the pieces keep, so that "every room stays reachable" holds for a robot that cannot
+    graze the furniture (0: a passage one pixel wider than the robot is kept)."""
 
     seed: int = 0
     density: float = 0.06
@@ -64,6 +66,7 @@ class ClutterSpec:
     kinds: tuple[FurnitureKind, ...] = ()
     keep_clear_px: tuple[tuple[float, float], ...] = ()
     keep_clear_m: float = 0.0
+    passage_margin_m: float = 0.0     # every room stays reachable for a disc of the robot radius plus this
 
 
 @dataclass(frozen=True)

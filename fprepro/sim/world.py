@@ -349,13 +349,15 @@ def _discs(shape: tuple[int, int], centres_px, radius_px: float) -> np.ndarray |
 
 def place_clutter(free: np.ndarray, meters_per_pixel: float, robot_radius: float,
                   spec: ClutterSpec) -> list[ClutterPiece]:
-    """Seeded clutter for a floorplan at its true scale; every room stays reachable."""
+    """Seeded clutter for a floorplan at its true scale; every room stays reachable (for the robot's radius
+    plus ``spec.passage_margin_m``)."""
     if spec.density < 0:
         raise FpreproError(f"clutter density must be >= 0, got {spec.density}")
     if spec.density == 0 or not spec.kinds:
         return []
     s = check_scale(meters_per_pixel)
-    return _Placer(np.asarray(free, bool), s, robot_radius / s, spec, np.random.default_rng(spec.seed)).place()
+    return _Placer(np.asarray(free, bool), s, (robot_radius + spec.passage_margin_m) / s, spec,
+                   np.random.default_rng(spec.seed)).place()
 
 
 # ---------------------------------------------------------------- the pybullet world
