@@ -276,7 +276,7 @@ def draw_discrepancy(table: dict):
                 x = [100 * p["value"] if axis == "asbuilt" else p["value"] for p in c]
                 ax.errorbar(x, [p[key] for p in c], yerr=[p[std_key(key)] for p in c], marker="o", capsize=3,
                             label=row)
-            ax.set_xlabel("clutter density (share of the free floor)" if axis == "clutter" else
+            ax.set_xlabel("clutter density asked (share of the free floor; achieved_clutter: placed)" if axis == "clutter" else
                           "aspect-ratio error (%), with wall shifts")
             ax.set_ylabel(label)
             if key == "ate_m":
