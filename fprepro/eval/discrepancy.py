@@ -103,11 +103,11 @@ def achieved_clutter(env: Environment, table: dict, seeds: list[int]) -> dict:
     from fprepro.sim.world import place_clutter
     levels = sorted({c for axes in table["localization"].values() for c in
                      (p["value"] for p in axes.get("clutter", []))} - {0.0})
+    plans = {scene: open_floorplan(env.scene(scene).source, base=REPO) for scene in table["scenes"]}
     out = {}
     for c in levels:
         shares = []
-        for scene in table["scenes"]:
-            plan = open_floorplan(env.scene(scene).source, base=REPO)
+        for scene, plan in plans.items():
             for seed in seeds:
                 sc = scene_env(env, scene, (c, 0.0, 0.0), seed).scene(scene)
                 s = sc.true_meters_per_pixel

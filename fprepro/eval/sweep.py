@@ -724,13 +724,17 @@ def result_paths(experiment: str, profile: str, seeds: int, root: int = 0, tag: 
     return d / f"{stem}.csv", d / f"{stem}.json"
 
 
+def design_tag(profile: str, design: str | None) -> str:
+    """What sets a discrepancy design that is not the profile's apart in file names (else nothing)."""
+    return f"{design}-design" if design and design != profile else ""
+
+
 def run_csv(experiment: str, profile: str, seeds: int, root: int = 0, swapped: str = "", rows=None,
             design: str | None = None) -> Path:
     """The tidy CSV of a run (:func:`result_paths`, tagged by a swapped stage, the rows and a discrepancy
     design that is not the profile's)."""
-    design = None if design == profile else design
     tag = "-".join(filter(None, [swapped, config_hash(sorted(rows))[:6] if rows is not None else "",
-                                 f"{design}-design" if design else ""]))
+                                 design_tag(profile, design)]))
     return result_paths(experiment, profile, seeds, root, tag)[0]
 
 
@@ -747,7 +751,6 @@ def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root
     (``out`` + ``.partial``); the next run of the same version takes its finished tasks from there.
     ``rows``: only these rows of the table; ``design``: the discrepancy sweep's worlds, when not the
     profile's (:func:`make_tasks`; the file names and the table say which)."""
-    design = None if design == profile else design
     swapped = cache.signature() if cache is not None else ""
     if swapped and (workers > 1 or scheduler):
         raise FpreproError("a swapped stage (SetupCache with its own encoder, interpreter or environment) runs "
@@ -816,8 +819,7 @@ def write_figure(experiment: str, table: dict) -> Path | None:
             "discrepancy": discrepancy.draw_discrepancy}.get(experiment)
     if draw is None:
         return None
-    design = table.get("design", table["profile"])
-    path = results_dir("figures") / (f"sweep_{experiment}_{table['profile']}"
-                                     + (f"_{design}-design" if design != table["profile"] else "") + ".png")
+    tag = design_tag(table["profile"], table.get("design"))
+    path = results_dir("figures") / f"sweep_{experiment}_{table['profile']}{'_' + tag if tag else ''}.png"
     draw(table).savefig(path, dpi=110)
     return path
