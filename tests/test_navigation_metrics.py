@@ -77,6 +77,22 @@ def test_the_path_for_mppi_starts_ahead_of_the_robot_not_at_a_node_behind_it():
     np.testing.assert_allclose(out[2:], [[11.54, 5.10], [10.65, 5.25]])
 
 
+@pytest.mark.parametrize("progress_on_path", [True, False])
+def test_on_a_spur_of_h_the_path_for_mppi_goes_on_from_the_way_ahead_only_with_progress_on_path(progress_on_path):
+    """Traced on hm3d_9 (estimated pose): the path runs from a node by the robot out to the node it started
+    at, 0.9 m behind it, and back past it (segment 0 passes 3.7 cm from the robot, segment 1 5.0 cm)."""
+    from dataclasses import replace
+
+    from fprepro.navigation.mppi import ObstacleField
+    agent = _agent()
+    agent.options = replace(agent.options, progress_on_path=progress_on_path)
+    agent.path_odom = np.array([[581.4, 333.2], [602.1, 341.7], [568.8, 327.3], [540.0, 330.0]]) * 0.04
+    xy = np.array([585.3, 335.8]) * 0.04
+    out = agent.path_ahead(xy, ObstacleField.empty())
+    expected = agent.path_odom[2:] if progress_on_path else agent.path_odom[1:]      # ahead, or back to the spur's end
+    np.testing.assert_allclose(out, np.vstack([xy, expected]))
+
+
 def test_an_agent_without_a_scale_estimate_turns_on_the_spot():
     from fprepro.geometry import Pose2D
     agent = _agent()

@@ -71,6 +71,31 @@ def test_wall_cell_keeps_its_world_position_when_the_map_shifts():
     assert np.allclose(np.unique(occupied_x(m)), 2.05)
 
 
+@pytest.mark.parametrize("decay", [0.0, 0.1])
+def test_a_wall_no_longer_seen_fades_only_with_the_occupied_decay_and_the_free_space_stays(decay):
+    """Seen 20 frames, then a frame with nothing: the wall's cells are saturated (3.5) and, with a decay of
+    0.1 a frame, unknown after 36 empty frames, still occupied without; the free cells keep their log-odds."""
+    m = EgocentricMap(SPEC, (0.1, 0.6), decay)
+    odom = Pose2D(0.0, 0.0, 0.0)
+    for _ in range(20):
+        m.update(cloud_of(wall_points(2.05, odom)), odom)
+    free_before = m.log_odds[m.log_odds < 0].copy()
+    for _ in range(int(round(SPEC.log_odds_max / 0.1)) + 1):     # 35 frames and one for float32 rounding
+        m.update(cloud_of(np.zeros((0, 3))), odom)
+    assert (len(occupied_x(m)) == 0) is (decay > 0)
+    assert np.array_equal(m.log_odds[m.log_odds < 0], free_before)
+    kept = EgocentricMap(SPEC, (0.1, 0.6), decay)            # a wall seen every frame stays saturated
+    for _ in range(60):
+        kept.update(cloud_of(wall_points(2.05, odom)), odom)
+    assert np.allclose(occupied_x(kept), 2.05) and kept.log_odds.max() == pytest.approx(SPEC.log_odds_max)
+
+
+def test_perception_fades_occupied_cells_only_with_noisy_odometry():
+    env = load_environment()
+    assert Perception.from_environment(env).map.occupied_decay == 0.0
+    assert Perception.from_environment(env, noisy_odometry=True).map.occupied_decay == env.perception.occupied_decay > 0
+
+
 def test_shift_moves_data_by_whole_cells():
     g = np.arange(5 * 4 * 2, dtype=np.float32).reshape(5, 4, 2)
     s = shifted(g, 2, -1)

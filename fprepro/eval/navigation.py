@@ -140,7 +140,7 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
     heading = float(np.arctan2(goal_px[1] - start_px[1], goal_px[0] - start_px[0]))
     sim.teleport(sim.world.frame.pose_to_world_m(Pose2D(start_px[0], start_px[1], heading)))
     sim.observe()                                             # drop the odometry of the teleport
-    perception = Perception.from_environment(env)
+    perception = Perception.from_environment(env, noisy_odometry=localizer is not None)
     if localizer is None:
         perception.odom = sim.robot.pose                     # truth: odometry frame = world frame
     else:

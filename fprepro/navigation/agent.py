@@ -40,7 +40,12 @@ presets :data:`PLANNER_PRESETS` ``paper`` and ``kit``):
   ``POSE_JUMP_M`` from one frame to the next, for at most ``POSE_JUMP_FRAMES`` frames (a jump that persists
   is a relocalization and is taken); with the robot's own localization a single frame's estimate now and then
   lands a metre off and springs back, and every such frame moved the goal, the plan and the waypoint nodes
-  it added (kit; no effect with the true pose, which never jumps).
+  it added (kit; no effect with the true pose, which never jumps);
+- ``progress_on_path`` -- where several of the path's first segments pass the robot about equally near
+  (within ``PROGRESS_TOL`` of the nearest; a spur of ``H``: the path runs out to a node behind the robot and
+  back past it), MPPI is fed the path from the furthest of them that the robot sees clear, not from the
+  nearest (kit, every method); off, from the nearest, which on a spur alternates between the node behind
+  and the way on at every frame and the robot dithers on the spot (traced on hm3d_9 with the estimated pose).
 
 The paper gives the baselines A* on their grid (inflated by the robot radius) and nothing else.
 """
@@ -77,9 +82,10 @@ class PlannerOptions:
     relaxed_inflation: bool = True
     local_detour: bool = True
     pose_gate: bool = True
+    progress_on_path: bool = True
 
 
-PLANNER_PRESETS = {"paper": PlannerOptions(*[False] * 9),
+PLANNER_PRESETS = {"paper": PlannerOptions(*[False] * 10),
                    "kit": PlannerOptions()}
 
 
@@ -98,6 +104,7 @@ SWITCH_GAIN = 0.2             # a new graph path replaces the current one only i
 NO_PATH_TURN = 0.3            # rad/s: turning on the spot while there is no path (or no scale estimate yet)
 STALL_S, STALL_M = 4.0, 0.15  # stalled: less than STALL_M metres driven in the last STALL_S seconds
 RECOVERY_V, RECOVERY_S = -0.15, 1.5   # the recovery every method shares: back up this fast (m/s) this long (s), replan
+PROGRESS_TOL = 0.2            # m: progress_on_path, segments this much further than the nearest count as as near
 DETOUR_HOLD_S = 1.0           # a local detour is followed this long before the path ahead is checked again
 POSE_JUMP_M, POSE_JUMP_FRAMES = 0.3, 10   # pose_gate: a jump of the pose source this large is held this many frames
 
@@ -398,7 +405,12 @@ class NavigationAgent:
         a, ab = p[:n], p[1:n + 1] - p[:n]
         t = np.clip(np.einsum("ij,ij->i", xy - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
         foot = a + t[:, None] * ab
-        k = int(np.argmin(np.hypot(*(foot - xy).T)))
+        d = np.hypot(*(foot - xy).T)
+        k = int(np.argmin(d))
+        if self.options.progress_on_path:
+            for j in np.flatnonzero(d <= d[k] + PROGRESS_TOL)[::-1]:
+                if j > k and _clear(xy, p[j + 1], field, self.robot_radius_m):
+                    return np.vstack([xy, p[j + 1:]])
         if _clear(xy, p[k + 1], field, self.robot_radius_m):
             return np.vstack([xy, p[k + 1:]])
         return np.vstack([xy, foot[k], p[k + 1:]])

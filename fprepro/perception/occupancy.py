@@ -21,6 +21,14 @@ sensor to the centres of the distinct end cells; rays are sampled every
 ``ray_step`` cells, all rays of a frame at once (no Python loop over rays).
 Returns outside the map mark free space up to the map border.
 
+Fading (kit, beyond the paper): with ``occupied_decay`` > 0 every occupied cell loses that much log-odds
+per frame, down to 0 (unknown), before the frame is integrated; a cell the LiDAR keeps hitting stays
+saturated, one no longer hit fades in about ``log_odds_max / occupied_decay`` frames (3.5 s at 10 Hz).  It is for odometry
+with noise (the robot's own): its drift puts a wall seen from different poses in different cells, a
+VLP-16's 16 rings clear only the cells they pass, and the smear closes doors in the flattened map
+(traced on hm3d_9: walls 3-5 cells thick with the estimated pose, 1 cell with the true odometry).
+:class:`fprepro.perception.pipeline.Perception` turns it on only when told its odometry is noisy.
+
 Shifting: the map origin is kept at ``round(robot / cell) - n/2`` cells, an
 integer number of cells, so the data moves by whole cells and a wall cell stays
 at the same odometry-frame position; cells that enter across the border are
@@ -74,6 +82,7 @@ class EgocentricMap:
 
     spec: PerceptionSpec
     band: tuple[float, float]
+    occupied_decay: float = 0.0                     # log-odds per frame off every occupied cell (see the module docstring)
     log_odds: np.ndarray = field(init=False)
     origin_index: np.ndarray = field(init=False)     # (ix0, iy0): odometry cell of grid cell (0, 0)
     frames: int = 0
@@ -114,6 +123,8 @@ class EgocentricMap:
     def update(self, cloud: PointCloud, odom: Pose2D) -> None:
         """Integrate one frame taken at odometry pose ``odom`` (recentres first)."""
         self.recentre(np.array([odom.x, odom.y]))
+        if self.occupied_decay > 0:
+            self.log_odds -= np.clip(self.log_odds, 0.0, np.float32(self.occupied_decay))
         sensor = np.array([odom.x, odom.y, cloud.sensor_height])
         hit_cells, free_cells = self.frame_cells(sensor, to_odom(cloud, odom))
         flat = self.log_odds.reshape(-1)

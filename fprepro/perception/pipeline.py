@@ -41,15 +41,18 @@ class Perception:
     prune_radius_m: float = 0.8
     gvd: GVDMethod = brushfire_gvd      # the waypoint subgraph's GVD method, the floorplan's by default
     odom: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
+    noisy_odometry: bool = False        # the robot's own odometry: the map's occupied cells fade (occupied_decay)
     map: EgocentricMap = field(init=False)
 
     def __post_init__(self):
-        self.map = EgocentricMap(self.spec, (self.robot.floor_clearance, self.robot.height))
+        decay = self.spec.occupied_decay if self.noisy_odometry else 0.0
+        self.map = EgocentricMap(self.spec, (self.robot.floor_clearance, self.robot.height), decay)
 
     @classmethod
-    def from_environment(cls, env) -> "Perception":
-        """From anything with ``perception`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`)."""
-        return cls(env.perception, env.robot)
+    def from_environment(cls, env, noisy_odometry: bool = False) -> "Perception":
+        """From anything with ``perception`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`);
+        ``noisy_odometry``: the robot drives on its own odometry, not the evaluator's true increments."""
+        return cls(env.perception, env.robot, noisy_odometry=noisy_odometry)
 
     def boundaries(self, cloud: PointCloud) -> tuple[Scan, Scan]:
         """Outer boundary and raw slice of one frame (sensor frame, metres)."""
