@@ -44,7 +44,7 @@ presets :data:`PLANNER_PRESETS` ``paper`` and ``kit``):
 - ``progress_on_path`` -- where several of the path's first segments pass the robot about equally near
   (within ``PROGRESS_TOL`` of the nearest; a spur of ``H``: the path runs out to a node behind the robot and
   back past it), MPPI is fed the path from the furthest of them that the robot sees clear, not from the
-  nearest (kit, every method); off, from the nearest, which on a spur alternates between the node behind
+  nearest (kit, the graph methods; a grid path has no spurs); off, from the nearest, which on a spur alternates between the node behind
   and the way on at every frame and the robot dithers on the spot (traced on hm3d_9 with the estimated pose).
 
 The paper gives the baselines A* on their grid (inflated by the robot radius) and nothing else.
@@ -67,6 +67,7 @@ from fprepro.perception.pipeline import PerceptionResult
 from fprepro.sensors import NavigationSpec, PointCloud
 
 METHODS = ("ours", "fp-nodes", "fp-grid", "slam")
+GRAPH_METHODS = ("ours", "fp-nodes")    # the methods whose global path runs over graph nodes
 
 
 @dataclass(frozen=True)
@@ -215,7 +216,7 @@ class NavigationAgent:
 
     def _block_current_edge(self, here: np.ndarray) -> None:
         """After a stall, mark the graph edge the robot was driving along ``blocked`` (graph methods)."""
-        if self.method not in ("ours", "fp-nodes") or len(self._node_ids) < 2:
+        if self.method not in GRAPH_METHODS or len(self._node_ids) < 2:
             self._node_ids = []
             return
         g = self._graph_planner().graph
@@ -267,7 +268,7 @@ class NavigationAgent:
     def _replan(self, odom: Pose2D, to_fp: Similarity2D, goal_px: np.ndarray) -> None:
         pose_px = to_fp.apply_pose(odom)
         self.path_nodes = []
-        if self.method in ("ours", "fp-nodes"):
+        if self.method in GRAPH_METHODS:
             path_px, self.path_nodes = self._graph_plan(pose_px, goal_px)
         elif self.method == "fp-grid":
             path_px = self._grid_plan(pose_px, goal_px, to_fp.scale)
@@ -407,7 +408,7 @@ class NavigationAgent:
         foot = a + t[:, None] * ab
         d = np.hypot(*(foot - xy).T)
         k = int(np.argmin(d))
-        if self.options.progress_on_path:
+        if self.options.progress_on_path and self.method in GRAPH_METHODS:
             for j in np.flatnonzero(d <= d[k] + PROGRESS_TOL)[::-1]:
                 if j > k and _clear(xy, p[j + 1], field, self.robot_radius_m):
                     return np.vstack([xy, p[j + 1:]])
