@@ -83,7 +83,7 @@ class PerceptionSpec:
     slice_max_elevation_deg: float = 1.5
     boundary_estimator: str = "far-median"    # the outer boundary per angle: the kit's, or "max" (the paper's)
     boundary_far_window: float = 0.12          # m: the far cluster of the kit's estimator (perception.boundary)
-    occupied_decay: float = 0.1                # log-odds per frame off every occupied cell, with noisy odometry only
+    occupied_decay: float = 0.0                # log-odds per frame off every occupied cell, with noisy odometry only
 
 
 @dataclass(frozen=True)

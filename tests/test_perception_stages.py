@@ -91,9 +91,11 @@ def test_a_wall_no_longer_seen_fades_only_with_the_occupied_decay_and_the_free_s
 
 
 def test_perception_fades_occupied_cells_only_with_noisy_odometry():
+    from dataclasses import replace
     env = load_environment()
+    env = replace(env, perception=replace(env.perception, occupied_decay=0.1))
     assert Perception.from_environment(env).map.occupied_decay == 0.0
-    assert Perception.from_environment(env, noisy_odometry=True).map.occupied_decay == env.perception.occupied_decay > 0
+    assert Perception.from_environment(env, noisy_odometry=True).map.occupied_decay == 0.1
 
 
 def test_shift_moves_data_by_whole_cells():

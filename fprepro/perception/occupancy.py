@@ -27,7 +27,9 @@ saturated, one no longer hit fades in about ``log_odds_max / occupied_decay`` fr
 with noise (the robot's own): its drift puts a wall seen from different poses in different cells, a
 VLP-16's 16 rings clear only the cells they pass, and the smear closes doors in the flattened map
 (traced on hm3d_9: walls 3-5 cells thick with the estimated pose, 1 cell with the true odometry).
-:class:`fprepro.perception.pipeline.Perception` turns it on only when told its odometry is noisy.
+:class:`fprepro.perception.pipeline.Perception` turns it on only when told its odometry is noisy.  It is
+off by default (``robot.toml [perception] occupied_decay``): at 0.1 it helped on hm3d_9 and hurt more on
+the furniture-heavy hm3d_1 (the numbers are in robot.toml).
 
 Shifting: the map origin is kept at ``round(robot / cell) - n/2`` cells, an
 integer number of cells, so the data moves by whole cells and a wall cell stays
