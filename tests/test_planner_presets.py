@@ -96,8 +96,10 @@ def test_the_stall_recovery_backs_up_only_when_on(stall_recovery):
 
 
 def test_presets_and_their_one_environment_switch():
-    assert all(getattr(KIT, f) for f in PlannerOptions.__dataclass_fields__)
+    off_in_both = {"progress_on_path"}                  # measured not to help (fprepro/navigation/agent.py)
+    assert all(getattr(KIT, f) for f in PlannerOptions.__dataclass_fields__ if f not in off_in_both)
     assert not any(getattr(PAPER, f) for f in PlannerOptions.__dataclass_fields__)
+    assert not any(getattr(KIT, f) for f in off_in_both)
     nav = replace(NavigationSpec(), prune_blocked_edges=False)
     assert planner_options("kit", nav).prune_blocked_edges is False and planner_options("paper", nav) == PAPER
     with pytest.raises(FpreproError, match="unknown planner preset"):

@@ -44,8 +44,11 @@ presets :data:`PLANNER_PRESETS` ``paper`` and ``kit``):
 - ``progress_on_path`` -- where several of the path's first segments pass the robot about equally near
   (within ``PROGRESS_TOL`` of the nearest; a spur of ``H``: the path runs out to a node behind the robot and
   back past it), MPPI is fed the path from the furthest of them that the robot sees clear, not from the
-  nearest (kit, the graph methods; a grid path has no spurs); off, from the nearest, which on a spur alternates between the node behind
-  and the way on at every frame and the robot dithers on the spot (traced on hm3d_9 with the estimated pose).
+  nearest (the graph methods; a grid path has no spurs); off, from the nearest, which on a spur alternates between
+  the node behind and the way on at every frame and the robot dithers on the spot (traced on hm3d_9 with the
+  estimated pose).  Off in both presets: measured on Table III's estimated-pose row (full, 3 seeds) it fixed that
+  route but moved SR from 0.88 to 0.85 on average (hm3d_5 0.92 -> 1.00, hm3d_1 0.83 -> 0.67), no gain beyond the
+  seeds' spread; ``PlannerOptions(progress_on_path=True)`` turns it on.
 
 The paper gives the baselines A* on their grid (inflated by the robot radius) and nothing else.
 """
@@ -83,7 +86,7 @@ class PlannerOptions:
     relaxed_inflation: bool = True
     local_detour: bool = True
     pose_gate: bool = True
-    progress_on_path: bool = True
+    progress_on_path: bool = False                # off in both presets (see the module docstring)
 
 
 PLANNER_PRESETS = {"paper": PlannerOptions(*[False] * 10),
