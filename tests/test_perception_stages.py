@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
+from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D
 from fprepro.perception.boundary import outer_boundary, raw_slice
@@ -96,6 +97,8 @@ def test_perception_fades_occupied_cells_only_with_noisy_odometry():
     env = replace(env, perception=replace(env.perception, occupied_decay=0.1))
     assert Perception.from_environment(env).map.occupied_decay == 0.0
     assert Perception.from_environment(env, noisy_odometry=True).map.occupied_decay == 0.1
+    with pytest.raises(FpreproError, match="occupied_decay must be >= 0"):
+        EgocentricMap(SPEC, (0.1, 0.6), -0.1)
 
 
 def test_shift_moves_data_by_whole_cells():
@@ -219,3 +222,14 @@ def test_bench_reports_its_keys():
     r = json.loads(p.stdout.strip().splitlines()[-1])
     assert {"rays", "lidar_frame_s", "occupancy_update_s", "waypoints_s", "outer_boundary_s", "step_s"} <= set(r)
     assert r["rays"] == 28_800
+
+
+def test_a_negative_occupied_decay_in_robot_toml_is_refused_with_one_line(tmp_path):
+    from fprepro.paths import ENVIRONMENT
+    for name in ("robot.toml", "scenes.toml", "nav_routes_paper.toml"):
+        if (ENVIRONMENT / name).exists():
+            (tmp_path / name).write_text((ENVIRONMENT / name).read_text())
+    robot = tmp_path / "robot.toml"
+    robot.write_text(robot.read_text().replace("occupied_decay = 0.0", "occupied_decay = -0.1"))
+    with pytest.raises(FpreproError, match=r"occupied_decay = -0.1; use 0 \(off\)"):
+        load_environment(tmp_path)

@@ -96,6 +96,9 @@ class EgocentricMap:
         nz = int(round(self.spec.size_z / self.spec.cell))
         if n < 4 or nz < 1 or n % 2:
             raise FpreproError(f"egocentric map of {n}x{n}x{nz} cells; size_xy / cell must be an even number >= 4")
+        if not self.occupied_decay >= 0:
+            raise FpreproError(f"occupied_decay must be >= 0 log-odds per frame, got {self.occupied_decay!r} "
+                               "(robot.toml [perception])")
         self.log_odds = np.zeros((n, n, nz), np.float32)
         self._spare = np.zeros_like(self.log_odds)
         self._mark = np.zeros(self.log_odds.size, bool)

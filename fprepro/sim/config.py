@@ -276,6 +276,9 @@ def check_environment(env: Environment) -> None:
     if l.backend not in LIDAR_BACKENDS:
         raise FpreproError(f"robot.toml [lidar] backend = {l.backend!r}; use one of {', '.join(LIDAR_BACKENDS)}")
     check_boundary(env.perception, l)
+    if not env.perception.occupied_decay >= 0:
+        raise FpreproError(f"robot.toml [perception] occupied_decay = {env.perception.occupied_decay}; use 0 (off) or "
+                           "a positive number of log-odds per frame")
     if not env.default_clutter.kinds:
         raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
     n = env.navigation
