@@ -54,7 +54,7 @@ The paper gives the baselines A* on their grid (inflated by the robot radius) an
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import networkx as nx
 import numpy as np
@@ -89,7 +89,7 @@ class PlannerOptions:
     progress_on_path: bool = False                # off in both presets (see the module docstring)
 
 
-PLANNER_PRESETS = {"paper": PlannerOptions(*[False] * 10),
+PLANNER_PRESETS = {"paper": PlannerOptions(**{f.name: False for f in fields(PlannerOptions)}),
                    "kit": PlannerOptions()}
 
 
@@ -412,8 +412,8 @@ class NavigationAgent:
         d = np.hypot(*(foot - xy).T)
         k = int(np.argmin(d))
         if self.options.progress_on_path and self.method in GRAPH_METHODS:
-            for j in np.flatnonzero(d <= d[k] + PROGRESS_TOL)[::-1]:
-                if j > k and _clear(xy, p[j + 1], field, self.robot_radius_m):
+            for j in np.flatnonzero((d <= d[k] + PROGRESS_TOL) & (np.arange(n) > k))[::-1]:
+                if _clear(xy, p[j + 1], field, self.robot_radius_m):
                     return np.vstack([xy, p[j + 1:]])
         if _clear(xy, p[k + 1], field, self.robot_radius_m):
             return np.vstack([xy, p[k + 1:]])
