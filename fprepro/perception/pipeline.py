@@ -1,6 +1,8 @@
 """The perception step of paper III-B, one LiDAR frame at a time (Fig. 1, "Perception").
 
-Per observation: integrate the odometry increment into the odometry pose,
+Per observation: integrate the odometry increment into the odometry pose
+(with ``scan_matching``, kit, beyond the paper: corrected by aligning the frame
+with the map so far, :mod:`fprepro.perception.scan_matching`),
 update the egocentric occupancy map (III-B.1), flatten it and extract the
 waypoint subgraph (III-B.1, Fig. 4), and extract the outer boundary of the
 frame (III-B.2, Fig. 5) next to the raw horizontal slice.  Robot side only:
@@ -15,6 +17,7 @@ from fprepro.geometry import Pose2D
 from fprepro.floorplan.gvd import brushfire_gvd
 from fprepro.perception.boundary import outer_boundary_of, raw_slice
 from fprepro.perception.occupancy import EgocentricMap, FlatMap
+from fprepro.perception.scan_matching import band_points, match_to_map
 from fprepro.perception.waypoints import WaypointSubgraph, waypoint_subgraph
 from fprepro.scan import Scan
 from fprepro.sensors import Observation, PerceptionSpec, PointCloud, RobotSpec
@@ -41,8 +44,10 @@ class Perception:
     prune_radius_m: float = 0.8
     gvd: GVDMethod = brushfire_gvd      # the waypoint subgraph's GVD method, the floorplan's by default
     odom: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
-    noisy_odometry: bool = False        # the robot's own odometry: the map's occupied cells fade (occupied_decay)
+    noisy_odometry: bool = False        # the robot's own odometry: occupied_decay and scan_matching apply
     map: EgocentricMap = field(init=False)
+    matched_frames: int = 0             # frames whose odometry pose scan matching corrected
+    _flat: FlatMap | None = field(default=None, init=False, repr=False)   # the map as of the last frame
 
     def __post_init__(self):
         decay = self.spec.occupied_decay if self.noisy_odometry else 0.0
@@ -60,11 +65,21 @@ class Perception:
         return (outer_boundary_of(cloud, s),
                 raw_slice(cloud, s.beams, s.slice_max_elevation_deg))
 
+    def matched(self, cloud: PointCloud, predicted: Pose2D) -> Pose2D:
+        """The odometry's predicted pose, or with ``scan_matching`` (noisy odometry only) the frame's returns
+        aligned with the map so far (:mod:`fprepro.perception.scan_matching`)."""
+        if not (self.noisy_odometry and self.spec.scan_matching) or self._flat is None:
+            return predicted
+        xy = band_points(cloud.points, cloud.sensor_height, self.map.band, self.spec.cell)
+        match = match_to_map(self._flat, xy, predicted)
+        self.matched_frames += match.matched
+        return match.pose
+
     def step(self, obs: Observation, waypoints: bool = True) -> PerceptionResult:
         """One perception step on an observation."""
-        self.odom = obs.odometry.apply(self.odom)
+        self.odom = self.matched(obs.cloud, obs.odometry.apply(self.odom))
         self.map.update(obs.cloud, self.odom)
-        flat = self.map.flatten()
+        flat = self._flat = self.map.flatten()
         wp = waypoint_subgraph(flat, self.prune_radius_m, self.gvd) if waypoints else None
         ob, rs = self.boundaries(obs.cloud)
         return PerceptionResult(ob, rs, wp, flat, self.odom)
