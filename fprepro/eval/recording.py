@@ -21,7 +21,7 @@ and the version of the code that produced them (:func:`fprepro.paths.code_versio
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import networkx as nx
@@ -30,6 +30,7 @@ from scipy import ndimage
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.interpreter import interpret
+from fprepro.floorplan.raycast import virtual_ranges
 from fprepro.floorplan.io import Floorplan
 from fprepro.floorplan import cleanup
 from fprepro.floorplan.sources import RAW, open_floorplan
@@ -47,6 +48,8 @@ from fprepro.sim.world import configuration_space
 
 DRIVER_LOOKAHEAD_M = 0.35      # the scripted driver's pure-pursuit lookahead (corners of 1 m doors)
 KIDNAP_MIN_M = 4.0             # a kidnapping moves the robot at least this far (straight line)
+BUILDING_SCALE_EVERY = 10     # Recording.building_scale: every 10th frame's true pose (1 s apart)
+BUILDING_SCALE_BEAMS = 120
 RECORDING_SOURCES = (boundary_module, driver, lidar, robot, simulation, world, cleanup)
 
 
@@ -122,11 +125,28 @@ class Recording:
     robot: RobotStream
     truth: TruthStream
     key: str
+    _building_scale: float | None = field(default=None, repr=False, compare=False)
 
     @property
     def route_m(self) -> float:
         """Length of the driven path (true, metres)."""
         return float(np.hypot(*np.diff(self.truth.poses_m[:, :2], axis=0).T).sum())
+
+    def building_scale(self, every: int = BUILDING_SCALE_EVERY, beams: int = BUILDING_SCALE_BEAMS) -> float:
+        """The metres per drawing pixel the building shows along this route (evaluator side; computed once).
+
+        At the true pose of every ``every``-th frame: the building's own virtual scan (its as-built walls on
+        the world grid, :func:`fprepro.sim.world.as_built_free`, no furniture) against the drawing's at the
+        same pose mapped by ``truth.frame``; the mean over all beams where both hit a wall within the
+        LiDAR's range of their ratio, metres to drawing pixels (trimmed by a tenth each side).  In an exact world it is the true scale to
+        within the raycast's pixel; in an as-built world it is the one scale a similarity fit of what this
+        route sees can reach: the aspect-ratio error and the local wall shifts are both in it, so
+        ``scale_estimate / building_scale - 1`` is the estimator's own error."""
+        if self._building_scale is None:
+            self._building_scale = building_scale_along(_plan(self.spec), self.spec.asbuilt,
+                                                        self.truth.meters_per_pixel, self.truth.poses_m[::every],
+                                                        self.robot.max_range, beams)
+        return self._building_scale
 
 
 def _source_digest(source: str) -> str | None:
@@ -216,6 +236,36 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
     if cache:
         _save(path, rec)
     return rec
+
+
+def building_scale_along(plan: Floorplan, asbuilt: AsBuiltSpec, meters_per_pixel: float, poses_m: np.ndarray,
+                         max_range_m: float, beams: int = BUILDING_SCALE_BEAMS) -> float:
+    """:meth:`Recording.building_scale` for ``plan`` built as ``asbuilt`` at ``meters_per_pixel`` (the mean
+    scale), seen from the true poses ``poses_m`` (n, 3) (world metres); poses that fall inside a wall of
+    the drawing or of the building (a shifted wall) are left out."""
+    s = float(meters_per_pixel)
+    building, frame = world.as_built_free(plan.free, s, asbuilt)
+    drawn = frame.poses_to_floorplan_px(poses_m)
+    in_building = poses_m[:, :2] / s                      # the world grid: cells of s metres from the origin
+    ok = _free_at(plan.free, drawn[:, :2]) & _free_at(building, in_building)
+    if not ok.any():
+        raise FpreproError(f"{plan.name}: no true pose of the route lies in free space of both the drawing and "
+                           "the building; cannot measure the building's scale")
+    r_drawn = virtual_ranges(plan.free, drawn[ok, :2], beams, max_range_m / s, headings=drawn[ok, 2])
+    r_built = virtual_ranges(building, in_building[ok], beams, max_range_m / s, headings=poses_m[ok, 2]) * s
+    hit = (r_drawn < 0.99 * max_range_m / s) & (r_built < 0.99 * max_range_m) & (r_drawn > 2.0)
+    ratio = r_built[hit] / r_drawn[hit]
+    ratio = np.sort(ratio[np.abs(ratio / s - 1.0) < 0.5])  # a beam past a door edge in one and not the other
+    cut = len(ratio) // 10                                 # trimmed: the tenth each side (a median would lock
+    return float(ratio[cut:len(ratio) - cut].mean()) if ratio.size else s   # onto the beams no shift reached)
+
+
+def _free_at(free: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    col, row = np.floor(xy[:, 0]).astype(int), np.floor(xy[:, 1]).astype(int)
+    inside = (col >= 0) & (col < free.shape[1]) & (row >= 0) & (row < free.shape[0])
+    out = np.zeros(len(xy), bool)
+    out[inside] = free[row[inside], col[inside]]
+    return out
 
 
 def _plan(spec: RouteSpec) -> Floorplan:

@@ -53,7 +53,8 @@ def band_points(points: np.ndarray, sensor_height: float, band: tuple[float, flo
     xy = points[(z >= band[0]) & (z <= band[1]), :2].astype(np.float64)
     if len(xy) == 0:
         return xy
-    _, first = np.unique(np.floor(xy / cell).astype(np.int64), axis=0, return_index=True)
+    ij = np.floor(xy / cell).astype(np.int64)
+    _, first = np.unique((ij[:, 0] << 32) + ij[:, 1], return_index=True)     # one integer per cell
     return xy[np.sort(first)]
 
 
