@@ -189,3 +189,27 @@ def test_the_driver_moves_a_blocked_start_or_goal_to_the_nearest_free_cell():
         assert 2.5 < path[-1][0] < 2.62 and path[-1][1] == pytest.approx(1.0, abs=0.05)
         with pytest.raises(FpreproError, match="no collision-free route"):
             route(world, (1.0, 0.5), (3.0, 0.5), 0.2, snap_m=0.05)   # 0.2 m inside the wall: too far to snap
+
+
+def corridor(along_x: bool) -> Floorplan:
+    """A 10 m x 1 m corridor (walls 3 px) in the drawing, along x or along y."""
+    free = np.zeros((60, 520), bool)
+    free[5:55, 10:510] = True
+    return Floorplan(free if along_x else free.T.copy(), "corridor")
+
+
+@pytest.mark.parametrize("along_x", [True, False])
+def test_the_building_scale_along_a_corridor_is_its_cross_axis_scale(along_x):
+    """Seen from inside a corridor, almost every beam ends on a side wall, so the scale the building shows
+    is the one across the corridor: ``sy`` for a corridor along x, ``sx`` along y (delta 10 %: 5 % each
+    way of the mean); the exact building shows the mean scale."""
+    from fprepro.eval.recording import building_scale_along
+    plan = corridor(along_x)
+    t = np.linspace(1.0, 9.0, 9)
+    xy = np.c_[t, np.full_like(t, 0.6)] if along_x else np.c_[np.full_like(t, 0.6), t]
+    poses = np.c_[xy, np.linspace(-3, 3, 9)]
+    exact = building_scale_along(plan, EXACT, S, poses, 30.0)
+    assert exact == pytest.approx(S, rel=0.003)
+    frame = FloorplanToWorld.with_aspect_error(S, 0.10)
+    built = building_scale_along(plan, AsBuiltSpec(aspect_error=0.10), S, poses, 30.0)
+    assert built == pytest.approx(frame.sy if along_x else frame.sx, rel=0.01)

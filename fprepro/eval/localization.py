@@ -112,7 +112,8 @@ class Episode:
                 "ate_m": round(ate_rmse(est, truth), 4), "rpe_m": round(rpe_rmse(est, truth), 4),
                 "final_error_m": round(float(err[-1]), 4),
                 "scale_estimate": None if not np.isfinite(final_scale) else round(float(final_scale), 6),
-                "scale_true": self.rec.truth.meters_per_pixel, **extra}
+                "scale_true": self.rec.truth.meters_per_pixel,
+                "scale_building": round(self.rec.building_scale(), 6) if self.method == "ours" else None, **extra}
 
     def write_tum(self, path) -> None:
         write_tum(path, self.rec.robot.stamps, self.estimates_m())
@@ -303,12 +304,15 @@ def table2_markdown(table: dict) -> str:
 
 
 def scale_error_lines(scale_error: dict) -> list[str]:
-    """Ours' scale error at the end of each route beside the relative std the robot reported (Markdown
-    bullets, one per row of ours; the mean over seeds of each)."""
+    """Ours' scale error at the end of each route beside the relative std the robot reported and the scale
+    the building itself shows along the route (:meth:`~fprepro.eval.recording.Recording.building_scale`),
+    all against the true (mean) scale (Markdown bullets, one per row of ours; the mean over seeds of each)."""
     def cell(v: dict) -> str:
         err = [e for e in v["error_pct"] if e is not None]
         std = [e for e in v["reported_std_pct"] if e is not None]
-        return "no estimate" if not err else f"{np.mean(err):+.2f} % (reported ± {np.mean(std):.2f} %)"
+        built = [e for e in v.get("building_pct", []) if e is not None]
+        where = f"; the building along the route {np.mean(built):+.2f} %" if built else ""
+        return "no estimate" if not err else f"{np.mean(err):+.2f} % (reported ± {np.mean(std):.2f} %{where})"
     return [f"- {row}: scale error at the end of the route " + ", ".join(f"{sc} {cell(v)}" for sc, v in per_scene.items())
             for row, per_scene in scale_error.items()]
 

@@ -58,7 +58,7 @@ KIDNAP_METHODS = {"ours": ("ours", AmclConfig()), "AMCL nav2 defaults": ("amcl",
                       ("amcl", AmclConfig(recovery_alpha_slow=0.001, recovery_alpha_fast=0.1))}
 FRAME_S = 0.1                                              # the LiDAR's 10 Hz
 COLUMNS = ("experiment", "profile", "scene", "row", "seed_index", "seed", "param", "route", "frames", "route_m",
-           "ate_m", "rpe_m", "final_error_m", "scale_estimate", "scale_true", "scale_rel_std", "kidnap_frame",
+           "ate_m", "rpe_m", "final_error_m", "scale_estimate", "scale_true", "scale_rel_std", "scale_building", "kidnap_frame",
            "recovered_after_frames", "success", "path_m", "shortest_m", "spl", "time_s",
            "clutter", "aspect_error", "wall_shift_m")             # the last three: the discrepancy sweep's world
 INT_COLUMNS = {"seed_index", "seed", "route", "frames", "kidnap_frame", "recovered_after_frames"}
@@ -633,12 +633,15 @@ def _average_over_scenes(per_scene: dict, keys: tuple) -> dict:
 
 
 def scale_errors(episodes: list[dict]) -> dict:
-    """Ours' scale at the end of a route, per seed: its error against the true scale and the relative std
-    the robot reported with it (both in per cent; None where the robot had no estimate)."""
+    """Ours' scale at the end of a route, per seed: its error against the true scale, the relative std
+    the robot reported with it and the building's own scale along the route against the true one
+    (:meth:`~fprepro.eval.recording.Recording.building_scale`; all in per cent; None where there is none)."""
     pct = lambda v: None if v is None else round(100.0 * v, 3)
     return {"error_pct": [pct(None if x["scale_estimate"] is None else x["scale_estimate"] / x["scale_true"] - 1)
                           for x in episodes],
-            "reported_std_pct": [pct(x["scale_rel_std"]) for x in episodes]}
+            "reported_std_pct": [pct(x["scale_rel_std"]) for x in episodes],
+            "building_pct": [pct(None if x.get("scale_building") is None else x["scale_building"] / x["scale_true"] - 1)
+                             for x in episodes]}
 
 
 def _nav_metrics(routes: list[dict]) -> dict:
