@@ -106,3 +106,6 @@ def test_perception_matches_only_when_on_and_told_its_odometry_is_noisy():
     on, true = drive(scan_matching=True, noisy=True)
     assert on.matched_frames >= 35 and abs(on.odom.theta - true.theta) < np.radians(1.0)
     assert np.hypot(on.odom.x - true.x, on.odom.y - true.y) < 0.05
+    paper, true = drive(scan_matching=False, noisy=True)           # the paper's III-B: the odometry as given
+    assert paper.matched_frames == 0 and abs(paper.odom.theta - true.theta) == pytest.approx(0.16, abs=1e-6)
+    assert load_environment().perception.scan_matching            # the kit's default

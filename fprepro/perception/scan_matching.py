@@ -12,6 +12,13 @@ pairs farther apart than ``max_pair_m`` dropped.  The matched pose is kept only 
 supported (``min_points`` returns, ``min_inlier_fraction`` of them within ``inlier_m`` of a wall cell) and
 moves the prediction by at most ``max_shift_m`` / ``max_turn_rad``; otherwise the odometry's pose stands.
 Robot side only: observations and the robot's own map, no scale, no truth.
+
+On by default (``robot.toml [perception] scan_matching``), with noisy odometry only (with the evaluator's true
+increments there is nothing to correct).  Measured on Table III's estimated-pose row (full profile, three seeds,
+686 s on 2 workers): SR 0.875 ± 0.034 -> 0.889 ± 0.020, SPL 0.797 -> 0.816 -- within the seeds' spread, the
+routes that fail are others (hm3d_9 0.88 -> 0.96, hm3d_5 0.92 -> 0.88, hm3d_1 0.83 both); on hm3d_9 seed index 0
+the odometry heading at the end of route 1 is 0.8 degrees off instead of 9.7, and route 2, lost before to a door
+closed by smeared walls, is reached.  A frame costs about 3.6 ms more (0.9 ms the band, 2.7 ms the ICP).
 """
 from __future__ import annotations
 
