@@ -29,6 +29,19 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def wrap_residual(a):
+    """Wrap angle residuals (radians) to ``(-pi, pi]``: ``pi`` and ``-pi`` both map to ``pi``."""
+    return np.pi - (np.pi - np.asarray(a, dtype=float)) % (2.0 * np.pi)
+
+
+def step_turn(rot: float) -> float:
+    """How much turn one rotation of an odometry step (``rot1`` or ``rot2`` of Probabilistic Robotics' model,
+    in ``[-pi, pi]``) stands for, for its noise: a step backwards has ``rot1`` near ``+-pi``, a reversed step and
+    not a half turn, so the smaller of ``|rot|`` and ``|rot - pi|`` (as ROS AMCL's DifferentialMotionModel).
+    The simulator's odometry noise and the particle filter's motion model both use it."""
+    return min(abs(rot), abs(float(wrap_residual(rot - np.pi))))
+
+
 @dataclass(frozen=True)
 class Pose2D:
     """A planar pose ``(x, y, theta)`` in one frame; units are the frame's."""

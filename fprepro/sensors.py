@@ -84,7 +84,7 @@ class PerceptionSpec:
     boundary_estimator: str = "far-median"    # the outer boundary per angle: the kit's, or "max" (the paper's)
     boundary_far_window: float = 0.12          # m: the far cluster of the kit's estimator (perception.boundary)
     occupied_decay: float = 0.0                # log-odds per frame off every occupied cell, with noisy odometry only
-    scan_matching: bool = True                 # kit: the odometry pose aligned with the map, noisy odometry only
+    scan_matching: bool = False                # kit: the odometry pose aligned with the map, noisy odometry only
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from fprepro.sensors import Observation, OdometryIncrement, PerceptionSpec, Poin
 from fprepro.sim.config import load_environment
 
 SPEC = PerceptionSpec(cell=0.1, size_xy=8.0, size_z=2.0)
+WHOLE = ScanMatchSettings(max_shift_m=0.25, max_turn_rad=0.1, gain=1.0)    # the match itself, a wide gate
 ROOM = (-2.05, 2.95, -1.55, 2.25)          # an asymmetric room: x0, x1, y0, y1 (odometry frame, m)
 
 
@@ -60,7 +61,7 @@ def test_a_frame_is_matched_back_onto_the_map_from_an_odometry_pose_that_is_off(
     flat, true = room_map(), Pose2D(0.3, 0.2, 0.4)
     predicted = Pose2D(true.x + error[0], true.y + error[1], true.theta + error[2])
     xy = band_points(cloud_at(true).points, 0.55, (0.1, 0.6), SPEC.cell)
-    m = match_to_map(flat, xy, predicted)
+    m = match_to_map(flat, xy, predicted, WHOLE)
     assert m.matched and m.inlier_fraction > 0.9
     assert np.hypot(m.pose.x - true.x, m.pose.y - true.y) < 0.03
     assert abs(m.pose.theta - true.theta) < np.radians(0.5)
@@ -73,9 +74,22 @@ def test_no_match_where_the_frame_or_the_map_holds_too_little_or_the_correction_
     assert match_to_map(empty, xy, true) == type(match_to_map(empty, xy, true))(true, False, 0.0)
     assert not match_to_map(flat, xy[:10], true).matched
     off = Pose2D(true.x + 0.12, true.y - 0.08, true.theta + 0.05)
-    assert match_to_map(flat, xy, off).matched
-    assert match_to_map(flat, xy, off, ScanMatchSettings(max_shift_m=0.05)).pose == off      # too far to believe
-    assert match_to_map(flat, xy, off, ScanMatchSettings(max_turn_rad=0.02)).pose == off
+    assert match_to_map(flat, xy, off, WHOLE).matched
+    assert not match_to_map(flat, xy, off).matched                  # the default gate: 3 cm after no motion...
+    assert match_to_map(flat, xy, off, since_match=(0.5, 0.2)).matched      # ... wider after 0.5 m and 0.2 rad
+    assert match_to_map(flat, xy, off, replace(WHOLE, max_shift_m=0.05)).pose == off      # too far to believe
+    assert match_to_map(flat, xy, off, replace(WHOLE, max_turn_rad=0.02)).pose == off
+
+
+def test_the_default_takes_a_share_of_the_correction():
+    flat, true = room_map(), Pose2D(0.3, 0.2, 0.4)
+    xy = band_points(cloud_at(true).points, 0.55, (0.1, 0.6), SPEC.cell)
+    off = Pose2D(true.x + 0.02, true.y, true.theta + 0.01)
+    whole, share = match_to_map(flat, xy, off, WHOLE), match_to_map(flat, xy, off)
+    g = ScanMatchSettings().gain
+    assert share.matched and 0 < g < 1
+    assert share.pose.x - off.x == pytest.approx(g * (whole.pose.x - off.x), abs=1e-9)
+    assert share.pose.theta - off.theta == pytest.approx(g * (whole.pose.theta - off.theta), abs=1e-9)
 
 
 def test_band_points_keeps_the_robot_band_thinned_to_one_per_cell():
@@ -100,12 +114,13 @@ def drive(scan_matching: bool, noisy: bool, frames=40):
 
 
 def test_perception_matches_only_when_on_and_told_its_odometry_is_noisy():
-    """40 frames with a heading error of 0.004 rad each: 9 degrees off by the odometry, under 1 with matching."""
+    """40 frames with a heading error of 0.004 rad each: 9 degrees off by the odometry, under 1.5 with matching
+    (at a gain g the error settles near 0.004 (1 - g) / g rad)."""
     off, true = drive(scan_matching=True, noisy=False)
     assert off.matched_frames == 0 and abs(off.odom.theta - true.theta) == pytest.approx(0.16, abs=1e-6)
     on, true = drive(scan_matching=True, noisy=True)
-    assert on.matched_frames >= 35 and abs(on.odom.theta - true.theta) < np.radians(1.0)
+    assert on.matched_frames >= 35 and abs(on.odom.theta - true.theta) < np.radians(1.5)
     assert np.hypot(on.odom.x - true.x, on.odom.y - true.y) < 0.05
     paper, true = drive(scan_matching=False, noisy=True)           # the paper's III-B: the odometry as given
     assert paper.matched_frames == 0 and abs(paper.odom.theta - true.theta) == pytest.approx(0.16, abs=1e-6)
-    assert load_environment().perception.scan_matching            # the kit's default
+    assert not load_environment().perception.scan_matching        # off by default: the odometry as given

@@ -211,6 +211,21 @@ def test_odometry_without_noise_is_exact_and_with_noise_is_seeded():
     assert np.allclose(many.mean(0), true.as_array(), atol=0.02)
 
 
+@pytest.mark.parametrize("step", [Pose2D(-0.05, 0.0, 0.0), Pose2D(-0.05, 0.002, 0.01), Pose2D(-0.04, -0.003, -0.05)])
+def test_a_step_backwards_has_the_heading_noise_of_the_step_forwards(step):
+    """Probabilistic Robotics' model with rot1 = atan2(dy, dx): a step backwards has rot1 and rot2 near +-pi.
+    Its heading noise must be that of the mirrored step forwards (``(-dx, -dy)``, the same turn; about 0.01 rad
+    for 5 cm at the kit's alphas), not sqrt(alpha1) * pi = 0.7 rad (the simulator's before, traced on hm3d_1)."""
+    env = load_environment()
+    def headings(p):
+        many = np.array([sample_odometry(p, env.odometry, np.random.default_rng(k)).as_array() for k in range(400)])
+        return np.angle(np.exp(1j * (many[:, 2] - p.theta))), many
+    back, many = headings(step)
+    ahead, _ = headings(Pose2D(-step.x, -step.y, step.theta))
+    assert np.std(back) < 1.3 * np.std(ahead) and np.std(back) < 0.1       # 0.7 before
+    assert np.allclose(many[:, :2].mean(0), [step.x, step.y], atol=0.005)
+
+
 def test_clutter_keeps_every_room_reachable_and_is_seeded():
     env = load_environment()
     scene = env.scene("gen_3")

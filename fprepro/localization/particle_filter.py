@@ -67,15 +67,10 @@ from typing import Sequence
 import numpy as np
 
 from fprepro.errors import FpreproError
-from fprepro.geometry import Pose2D, wrap_angle
+from fprepro.geometry import Pose2D, step_turn, wrap_angle, wrap_residual
 from fprepro.stages import PoseHypothesis, SensorModel
 
 LOG_2PI = float(np.log(2.0 * np.pi))
-
-
-def wrap_residual(a):
-    """Wrap angle residuals (radians) to ``(-pi, pi]``: ``pi`` and ``-pi`` both map to ``pi``."""
-    return np.pi - (np.pi - np.asarray(a, dtype=float)) % (2.0 * np.pi)
 
 
 def logsumexp(a: np.ndarray, axis: int | None = None) -> np.ndarray | float:
@@ -489,9 +484,7 @@ class ParticleFilter:
         self._check_ready()
         c, n = self.config, len(self.particles)
         rot1, trans, rot2 = odometry_to_rtr(delta_m)
-        # backward motion: rot1 ~ pi is a reversed step, not a half turn (as ROS AMCL)
-        r1n = min(abs(rot1), abs(wrap_residual(rot1 - np.pi)))
-        r2n = min(abs(rot2), abs(wrap_residual(rot2 - np.pi)))
+        r1n, r2n = step_turn(rot1), step_turn(rot2)      # backward motion: a reversed step, not a half turn
         sd_r1 = np.sqrt(c.alpha1 * r1n ** 2 + c.alpha2 * trans ** 2)
         sd_t = np.sqrt(c.alpha3 * trans ** 2 + c.alpha4 * (r1n ** 2 + r2n ** 2))
         sd_r2 = np.sqrt(c.alpha1 * r2n ** 2 + c.alpha2 * trans ** 2)

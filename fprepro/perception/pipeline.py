@@ -13,7 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fprepro.geometry import Pose2D
+import numpy as np
+
+from fprepro.geometry import Pose2D, relative_pose
 from fprepro.floorplan.gvd import brushfire_gvd
 from fprepro.perception.boundary import outer_boundary_of, raw_slice
 from fprepro.perception.occupancy import EgocentricMap, FlatMap
@@ -48,6 +50,7 @@ class Perception:
     map: EgocentricMap = field(init=False)
     matched_frames: int = 0             # frames whose odometry pose scan matching corrected
     _flat: FlatMap | None = field(default=None, init=False, repr=False)   # the map as of the last frame
+    _since_match: tuple[float, float] = field(default=(0.0, 0.0), init=False, repr=False)  # m, rad unmatched
 
     def __post_init__(self):
         decay = self.spec.occupied_decay if self.noisy_odometry else 0.0
@@ -71,8 +74,12 @@ class Perception:
         if not (self.noisy_odometry and self.spec.scan_matching) or self._flat is None:
             return predicted
         xy = band_points(cloud.points, cloud.sensor_height, self.map.band, self.spec.cell)
-        match = match_to_map(self._flat, xy, predicted)
+        step = relative_pose(predicted, self.odom)
+        driven, turned = self._since_match
+        since = (driven + float(np.hypot(step.x, step.y)), turned + abs(step.theta))
+        match = match_to_map(self._flat, xy, predicted, since_match=since)
         self.matched_frames += match.matched
+        self._since_match = (0.0, 0.0) if match.matched else since
         return match.pose
 
     def step(self, obs: Observation, waypoints: bool = True) -> PerceptionResult:

@@ -9,16 +9,23 @@ Before a frame is integrated, its returns in the robot's height band are aligned
 the map so far, starting from the odometry's prediction: point-to-point ICP in 2D (Besl and McKay 1992),
 each iteration's rigid fit in closed form (the 2D case of Umeyama 1991), nearest neighbours by a k-d tree,
 pairs farther apart than ``max_pair_m`` dropped.  The matched pose is kept only when the fit is well
-supported (``min_points`` returns, ``min_inlier_fraction`` of them within ``inlier_m`` of a wall cell) and
-moves the prediction by at most ``max_shift_m`` / ``max_turn_rad``; otherwise the odometry's pose stands.
+supported (``min_points`` returns, ``min_inlier_fraction`` of them within ``inlier_m`` of a wall cell, and no
+fewer than at the prediction) and moves the prediction by no more than the odometry can have drifted since the
+last matched frame (a base of 3 cm and 1.1 degrees plus a share of the motion since: :class:`ScanMatchSettings`;
+a fixed gate of a few times one frame's error never recovers once a fast turn has put the odometry past it);
+otherwise the odometry's pose stands.  Only ``gain`` of a believed correction is taken (a complementary
+filter): each match is off by about a centimetre and a few tenths of a degree against 10 cm cells, and taking it
+whole lets those errors add up as a random walk (fed the true odometry on hm3d_1 route 1, seed index 0, 742
+frames: 0.41 m and 4.8 degrees off at the end at gain 1, 0.11 m and 2.0 at 0.3, 0.05 m and 0.3 at 0.1).
 Robot side only: observations and the robot's own map, no scale, no truth.
 
-On by default (``robot.toml [perception] scan_matching``), with noisy odometry only (with the evaluator's true
-increments there is nothing to correct).  Measured on Table III's estimated-pose row (full profile, three seeds,
-686 s on 2 workers): SR 0.875 ± 0.034 -> 0.889 ± 0.020, SPL 0.797 -> 0.816 -- within the seeds' spread, the
-routes that fail are others (hm3d_9 0.88 -> 0.96, hm3d_5 0.92 -> 0.88, hm3d_1 0.83 both); on hm3d_9 seed index 0
-the odometry heading at the end of route 1 is 0.8 degrees off instead of 9.7, and route 2, lost before to a door
-closed by smeared walls, is reached.  A frame costs about 3.6 ms more (0.9 ms the band, 2.7 ms the ICP).
+Off by default (``robot.toml [perception] scan_matching``: the paper's odometry as given), and with noisy
+odometry only (with the evaluator's true increments there is nothing to correct).  Its first version (gain 1,
+a fixed gate of 0.25 m / 0.1 rad) measured on Table III's estimated-pose row (full profile, three seeds): SR
+0.875 -> 0.889, SPL 0.797 -> 0.816, within the seeds' spread; on hm3d_9 seed index 0 the odometry heading at the
+end of route 1 0.8 degrees off instead of 9.7.  Tracing hm3d_1 then found the larger cause of a smeared map: the
+simulator's odometry noise blew up on steps backwards (:func:`fprepro.sim.robot.sample_odometry`, fixed).  A
+frame costs about 3.6 ms more (0.9 ms the band, 2.7 ms the ICP, 437 returns against 535 wall cells).
 """
 from __future__ import annotations
 
@@ -39,9 +46,15 @@ class ScanMatchSettings:
     inlier_m: float = 0.10            # a return this close to a wall cell after the fit supports it
     iterations: int = 10
     min_points: int = 50              # fewer paired returns (after thinning to one per cell): no match
-    min_inlier_fraction: float = 0.5
-    max_shift_m: float = 0.25         # a larger correction of one frame's prediction is not believed
-    max_turn_rad: float = 0.10
+    min_inlier_fraction: float = 0.6
+    # the largest correction believed: a base plus a share of the motion since the last match (odometry drifts
+    # with motion: about 22 % of a turn and 22 % of a step at 1 sigma, robot.toml [odometry])
+    max_shift_m: float = 0.03
+    shift_per_m: float = 0.3          # m of correction per m driven since the last match
+    max_turn_rad: float = 0.02
+    turn_per_rad: float = 0.5         # rad of correction per rad turned since the last match
+    turn_per_m: float = 0.2           # rad of correction per m driven since the last match
+    gain: float = 0.2                 # the share of a believed correction taken (1: the matched pose itself)
 
 
 @dataclass(frozen=True)
@@ -80,10 +93,18 @@ def rigid_fit(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray]:
     return theta, mb - np.array([[c, -s], [s, c]]) @ ma
 
 
+def _inlier_fraction(tree: cKDTree, xy: np.ndarray, theta: float, t: np.ndarray, within_m: float) -> float:
+    c, s = np.cos(theta), np.sin(theta)
+    d, _ = tree.query(xy @ np.array([[c, s], [-s, c]]) + t, distance_upper_bound=within_m)
+    return float(np.isfinite(d).mean())
+
+
 def match_to_map(flat: FlatMap, xy: np.ndarray, predicted: Pose2D,
-                 settings: ScanMatchSettings = ScanMatchSettings()) -> ScanMatch:
+                 settings: ScanMatchSettings = ScanMatchSettings(), since_match: tuple[float, float] = (0.0, 0.0)
+                 ) -> ScanMatch:
     """Align the returns ``xy`` (sensor frame, 2D, metres) with the wall cells of ``flat``, from ``predicted``
-    (odometry frame); see the module docstring."""
+    (odometry frame); ``since_match``: metres driven and radians turned by the odometry since the last
+    matched frame, which widen the believed correction; see the module docstring."""
     target = wall_cells(flat)
     if len(xy) < settings.min_points or len(target) < settings.min_points:
         return ScanMatch(predicted, False, 0.0)
@@ -101,11 +122,16 @@ def match_to_map(flat: FlatMap, xy: np.ndarray, predicted: Pose2D,
         theta, t = theta + step_theta, np.array([[cs, -ss], [ss, cs]]) @ t + step_t
         if abs(step_theta) < 1e-4 and np.hypot(*step_t) < 1e-4:
             break
-    c, s = np.cos(theta), np.sin(theta)
-    d, _ = tree.query(xy @ np.array([[c, s], [-s, c]]) + t, distance_upper_bound=settings.inlier_m)
-    inliers = float(np.isfinite(d).mean())
+    inliers = _inlier_fraction(tree, xy, theta, t, settings.inlier_m)
+    before = _inlier_fraction(tree, xy, predicted.theta, np.array([predicted.x, predicted.y]), settings.inlier_m)
     turn = abs((theta - predicted.theta + np.pi) % (2 * np.pi) - np.pi)
     shift = float(np.hypot(t[0] - predicted.x, t[1] - predicted.y))
-    if inliers < settings.min_inlier_fraction or shift > settings.max_shift_m or turn > settings.max_turn_rad:
+    driven, turned = since_match
+    max_shift = settings.max_shift_m + settings.shift_per_m * driven
+    max_turn = settings.max_turn_rad + settings.turn_per_rad * turned + settings.turn_per_m * driven
+    if inliers < max(settings.min_inlier_fraction, before) or shift > max_shift or turn > max_turn:
         return ScanMatch(predicted, False, inliers)
-    return ScanMatch(Pose2D(float(t[0]), float(t[1]), float(wrap_angle(theta))), True, inliers)
+    g = settings.gain
+    x, y = predicted.x + g * (t[0] - predicted.x), predicted.y + g * (t[1] - predicted.y)
+    th = predicted.theta + g * float(wrap_angle(theta - predicted.theta))
+    return ScanMatch(Pose2D(float(x), float(y), float(wrap_angle(th))), True, inliers)

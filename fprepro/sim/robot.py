@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as pb
 
-from fprepro.geometry import Pose2D, compose_pose, relative_pose, wrap_angle
+from fprepro.geometry import Pose2D, compose_pose, relative_pose, step_turn, wrap_angle
 from fprepro.sensors import OdometryIncrement, RobotSpec
 from fprepro.sim.config import OdometryNoise
 from fprepro.sim.world import World
@@ -52,16 +52,22 @@ def arc(pose: Pose2D, v: float, omega: float, t: float) -> Pose2D:
 
 
 def sample_odometry(true_delta: Pose2D, noise: OdometryNoise, rng: np.random.Generator) -> Pose2D:
-    """A noisy version of a relative motion (in the start pose's frame), by the alpha model."""
+    """A noisy version of a relative motion (in the start pose's frame), by the alpha model (Probabilistic
+    Robotics, sample_motion_model_odometry).  The noise of each rotation scales with the turn it stands for
+    (:func:`fprepro.geometry.step_turn`): without that, a step backwards (a stall recovery, a push off an
+    obstacle) had ``rot1`` and ``rot2`` near ``+-pi`` and 0.7 rad (40 degrees) of heading noise in one frame at
+    alpha1 = 0.05 -- traced on hm3d_1 with the estimated pose: the odometry heading 100 degrees off within ten
+    frames in which the robot did not turn, and the egocentric map rotated under the robot."""
     dx, dy, dth = true_delta.x, true_delta.y, true_delta.theta
     trans = float(np.hypot(dx, dy))
     rot1 = float(np.arctan2(dy, dx)) if trans > MIN_TRANS_FOR_HEADING else 0.0
     rot2 = float(wrap_angle(dth - rot1))
+    r1, r2 = step_turn(rot1), step_turn(rot2)        # a step backwards is a reversed step, not two half turns
     a1, a2, a3, a4 = noise.alpha1, noise.alpha2, noise.alpha3, noise.alpha4
     n = rng.normal(size=3)
-    rot1_h = rot1 - n[0] * np.sqrt(a1 * rot1 ** 2 + a2 * trans ** 2)
-    trans_h = trans - n[1] * np.sqrt(a3 * trans ** 2 + a4 * (rot1 ** 2 + rot2 ** 2))
-    rot2_h = rot2 - n[2] * np.sqrt(a1 * rot2 ** 2 + a2 * trans ** 2)
+    rot1_h = rot1 - n[0] * np.sqrt(a1 * r1 ** 2 + a2 * trans ** 2)
+    trans_h = trans - n[1] * np.sqrt(a3 * trans ** 2 + a4 * (r1 ** 2 + r2 ** 2))
+    rot2_h = rot2 - n[2] * np.sqrt(a1 * r2 ** 2 + a2 * trans ** 2)
     return Pose2D(float(trans_h * np.cos(rot1_h)), float(trans_h * np.sin(rot1_h)),
                   float(wrap_angle(rot1_h + rot2_h)))
 
