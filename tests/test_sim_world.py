@@ -211,9 +211,11 @@ def test_odometry_without_noise_is_exact_and_with_noise_is_seeded():
     assert np.allclose(many.mean(0), true.as_array(), atol=0.02)
 
 
-@pytest.mark.parametrize("step", [Pose2D(-0.05, 0.0, 0.0), Pose2D(-0.05, 0.002, 0.01), Pose2D(-0.04, -0.003, -0.05)])
+@pytest.mark.parametrize("step", [Pose2D(-0.05, 0.0, 0.0), Pose2D(-0.05, 0.002, 0.01), Pose2D(-0.04, -0.003, -0.05),
+                                  Pose2D(0.02, 0.035, 0.0)])
 def test_a_step_backwards_has_the_heading_noise_of_the_step_forwards(step):
-    """Probabilistic Robotics' model with rot1 = atan2(dy, dx): a step backwards has rot1 and rot2 near +-pi.
+    """Probabilistic Robotics' model with rot1 = atan2(dy, dx): a step backwards has rot1 and rot2 near +-pi, a
+    slide sideways (the last case) rot1 = -rot2 = 60 degrees.
     Its heading noise must be that of the mirrored step forwards (``(-dx, -dy)``, the same turn; about 0.01 rad
     for 5 cm at the kit's alphas), not sqrt(alpha1) * pi = 0.7 rad (the simulator's before, traced on hm3d_1)."""
     env = load_environment()
@@ -223,6 +225,8 @@ def test_a_step_backwards_has_the_heading_noise_of_the_step_forwards(step):
     back, many = headings(step)
     ahead, _ = headings(Pose2D(-step.x, -step.y, step.theta))
     assert np.std(back) < 1.3 * np.std(ahead) and np.std(back) < 0.1       # 0.7 before
+    if step.theta == 0.0:                     # no turn: only the translation's share (alpha2), 0.3 rad before
+        assert np.std(back) < 1.3 * np.sqrt(2 * load_environment().odometry.alpha2) * np.hypot(step.x, step.y)
     assert np.allclose(many[:, :2].mean(0), [step.x, step.y], atol=0.005)
 
 

@@ -57,12 +57,17 @@ def sample_odometry(true_delta: Pose2D, noise: OdometryNoise, rng: np.random.Gen
     (:func:`fprepro.geometry.step_turn`): without that, a step backwards (a stall recovery, a push off an
     obstacle) had ``rot1`` and ``rot2`` near ``+-pi`` and 0.7 rad (40 degrees) of heading noise in one frame at
     alpha1 = 0.05 -- traced on hm3d_1 with the estimated pose: the odometry heading 100 degrees off within ten
-    frames in which the robot did not turn, and the egocentric map rotated under the robot."""
+    frames in which the robot did not turn, and the egocentric map rotated under the robot.  Nor does a rotation
+    stand for more turn than the step's heading change: a slide along an obstacle (:meth:`Robot._slide`,
+    30-75 degrees off the heading, no turn) has ``rot1 = -rot2`` of up to 75 degrees, which the wheels never
+    turned (a differential drive's encoders do not see a sideways slip); it took 19 degrees of heading noise
+    in one frame.  For the 0.1 s arcs the robot drives, ``rot1 = rot2 = dtheta / 2``: unchanged."""
     dx, dy, dth = true_delta.x, true_delta.y, true_delta.theta
     trans = float(np.hypot(dx, dy))
     rot1 = float(np.arctan2(dy, dx)) if trans > MIN_TRANS_FOR_HEADING else 0.0
     rot2 = float(wrap_angle(dth - rot1))
-    r1, r2 = step_turn(rot1), step_turn(rot2)        # a step backwards is a reversed step, not two half turns
+    turn = abs(float(wrap_angle(dth)))
+    r1, r2 = min(step_turn(rot1), turn), min(step_turn(rot2), turn)     # the turn the wheels made (docstring)
     a1, a2, a3, a4 = noise.alpha1, noise.alpha2, noise.alpha3, noise.alpha4
     n = rng.normal(size=3)
     rot1_h = rot1 - n[0] * np.sqrt(a1 * r1 ** 2 + a2 * trans ** 2)
