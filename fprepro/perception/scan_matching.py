@@ -25,7 +25,10 @@ a fixed gate of 0.25 m / 0.1 rad) measured on Table III's estimated-pose row (fu
 0.875 -> 0.889, SPL 0.797 -> 0.816, within the seeds' spread; on hm3d_9 seed index 0 the odometry heading at the
 end of route 1 0.8 degrees off instead of 9.7.  Tracing hm3d_1 then found the larger cause of a smeared map: the
 simulator's odometry noise blew up on steps backwards (:func:`fprepro.sim.robot.sample_odometry`, fixed).  A
-frame costs about 3.6 ms more (0.9 ms the band, 2.7 ms the ICP, 437 returns against 535 wall cells).
+frame costs about 3.6 ms more (0.9 ms the band, 2.7 ms the ICP, 437 returns against 535 wall cells).  In its
+present form (a fifth of each correction, the motion-scaled gate), with the odometry fixed, the row measured SR
+0.847 ± 0.020 and SPL 0.782 with it against 0.875 ± 0.034 and 0.795 without: hm3d_9 1.00 against 0.96, hm3d_5
+0.96 against 0.92, hm3d_1 0.58 against 0.75 -- so it stays off.
 """
 from __future__ import annotations
 
