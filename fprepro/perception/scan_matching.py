@@ -96,9 +96,14 @@ def rigid_fit(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray]:
     return theta, mb - np.array([[c, -s], [s, c]]) @ ma
 
 
-def _inlier_fraction(tree: cKDTree, xy: np.ndarray, theta: float, t: np.ndarray, within_m: float) -> float:
+def _moved(xy: np.ndarray, theta: float, t: np.ndarray) -> np.ndarray:
+    """Sensor-frame points at the pose ``(t, theta)``: ``R(theta) p + t`` for each row ``p``."""
     c, s = np.cos(theta), np.sin(theta)
-    d, _ = tree.query(xy @ np.array([[c, s], [-s, c]]) + t, distance_upper_bound=within_m)
+    return xy @ np.array([[c, s], [-s, c]]) + t
+
+
+def _inlier_fraction(tree: cKDTree, xy: np.ndarray, theta: float, t: np.ndarray, within_m: float) -> float:
+    d, _ = tree.query(_moved(xy, theta, t), distance_upper_bound=within_m)
     return float(np.isfinite(d).mean())
 
 
@@ -114,8 +119,7 @@ def match_to_map(flat: FlatMap, xy: np.ndarray, predicted: Pose2D,
     tree = cKDTree(target)
     theta, t = predicted.theta, np.array([predicted.x, predicted.y])
     for _ in range(settings.iterations):
-        c, s = np.cos(theta), np.sin(theta)
-        moved = xy @ np.array([[c, s], [-s, c]]) + t
+        moved = _moved(xy, theta, t)
         d, j = tree.query(moved, distance_upper_bound=settings.max_pair_m)
         paired = np.isfinite(d)
         if paired.sum() < settings.min_points:
@@ -127,7 +131,7 @@ def match_to_map(flat: FlatMap, xy: np.ndarray, predicted: Pose2D,
             break
     inliers = _inlier_fraction(tree, xy, theta, t, settings.inlier_m)
     before = _inlier_fraction(tree, xy, predicted.theta, np.array([predicted.x, predicted.y]), settings.inlier_m)
-    turn = abs((theta - predicted.theta + np.pi) % (2 * np.pi) - np.pi)
+    turn = abs(float(wrap_angle(theta - predicted.theta)))
     shift = float(np.hypot(t[0] - predicted.x, t[1] - predicted.y))
     driven, turned = since_match
     max_shift = settings.max_shift_m + settings.shift_per_m * driven
@@ -136,5 +140,5 @@ def match_to_map(flat: FlatMap, xy: np.ndarray, predicted: Pose2D,
         return ScanMatch(predicted, False, inliers)
     g = settings.gain
     x, y = predicted.x + g * (t[0] - predicted.x), predicted.y + g * (t[1] - predicted.y)
-    th = predicted.theta + g * float(wrap_angle(theta - predicted.theta))
+    th = predicted.theta + g * float(wrap_angle(theta - predicted.theta))   # the short way round
     return ScanMatch(Pose2D(float(x), float(y), float(wrap_angle(th))), True, inliers)
