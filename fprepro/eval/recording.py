@@ -247,7 +247,7 @@ def building_scale_along(plan: Floorplan, asbuilt: AsBuiltSpec, meters_per_pixel
     building, frame = world.as_built_free(plan.free, s, asbuilt)
     drawn = frame.poses_to_floorplan_px(poses_m)
     in_building = poses_m[:, :2] / s                      # the world grid: cells of s metres from the origin
-    ok = _free_at(plan.free, drawn[:, :2]) & _free_at(building, in_building)
+    ok = plan.is_free(drawn[:, 0], drawn[:, 1]) & Floorplan(building).is_free(in_building[:, 0], in_building[:, 1])
     if not ok.any():
         raise FpreproError(f"{plan.name}: no true pose of the route lies in free space of both the drawing and "
                            "the building; cannot measure the building's scale")
@@ -258,14 +258,6 @@ def building_scale_along(plan: Floorplan, asbuilt: AsBuiltSpec, meters_per_pixel
     ratio = np.sort(ratio[np.abs(ratio / s - 1.0) < 0.5])  # a beam past a door edge in one and not the other
     cut = len(ratio) // 10                                 # trimmed: the tenth each side (a median would lock
     return float(ratio[cut:len(ratio) - cut].mean()) if ratio.size else s   # onto the beams no shift reached)
-
-
-def _free_at(free: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    col, row = np.floor(xy[:, 0]).astype(int), np.floor(xy[:, 1]).astype(int)
-    inside = (col >= 0) & (col < free.shape[1]) & (row >= 0) & (row < free.shape[0])
-    out = np.zeros(len(xy), bool)
-    out[inside] = free[row[inside], col[inside]]
-    return out
 
 
 def _plan(spec: RouteSpec) -> Floorplan:

@@ -15,14 +15,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fprepro.geometry import Pose2D, relative_pose
+from fprepro.geometry import Pose2D
 from fprepro.floorplan.gvd import brushfire_gvd
 from fprepro.perception.boundary import outer_boundary_of, raw_slice
 from fprepro.perception.occupancy import EgocentricMap, FlatMap
 from fprepro.perception.scan_matching import band_points, match_to_map
 from fprepro.perception.waypoints import WaypointSubgraph, waypoint_subgraph
 from fprepro.scan import Scan
-from fprepro.sensors import Observation, PerceptionSpec, PointCloud, RobotSpec
+from fprepro.sensors import Observation, OdometryIncrement, PerceptionSpec, PointCloud, RobotSpec
 from fprepro.stages import GVDMethod
 
 
@@ -68,13 +68,14 @@ class Perception:
         return (outer_boundary_of(cloud, s),
                 raw_slice(cloud, s.beams, s.slice_max_elevation_deg))
 
-    def matched(self, cloud: PointCloud, predicted: Pose2D) -> Pose2D:
-        """The odometry's predicted pose, or with ``scan_matching`` (noisy odometry only) the frame's returns
-        aligned with the map so far (:mod:`fprepro.perception.scan_matching`)."""
+    def matched(self, cloud: PointCloud, increment: OdometryIncrement) -> Pose2D:
+        """The pose the odometry ``increment`` predicts, or with ``scan_matching`` (noisy odometry only) the
+        frame's returns aligned with the map so far (:mod:`fprepro.perception.scan_matching`)."""
+        predicted = increment.apply(self.odom)
         if not (self.noisy_odometry and self.spec.scan_matching) or self._flat is None:
             return predicted
         xy = band_points(cloud.points, cloud.sensor_height, self.map.band, self.spec.cell)
-        step = relative_pose(predicted, self.odom)
+        step = increment.delta
         driven, turned = self._since_match
         since = (driven + float(np.hypot(step.x, step.y)), turned + abs(step.theta))
         match = match_to_map(self._flat, xy, predicted, since_match=since)
@@ -84,7 +85,7 @@ class Perception:
 
     def step(self, obs: Observation, waypoints: bool = True) -> PerceptionResult:
         """One perception step on an observation."""
-        self.odom = self.matched(obs.cloud, obs.odometry.apply(self.odom))
+        self.odom = self.matched(obs.cloud, obs.odometry)
         self.map.update(obs.cloud, self.odom)
         flat = self._flat = self.map.flatten()
         wp = waypoint_subgraph(flat, self.prune_radius_m, self.gvd) if waypoints else None

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from fprepro.geometry import Pose2D, wrap_angle
+from fprepro.geometry import Pose2D, Similarity2D, wrap_angle
 from fprepro.perception.occupancy import FlatMap
 
 
@@ -98,8 +98,7 @@ def rigid_fit(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray]:
 
 def _moved(xy: np.ndarray, theta: float, t: np.ndarray) -> np.ndarray:
     """Sensor-frame points at the pose ``(t, theta)``: ``R(theta) p + t`` for each row ``p``."""
-    c, s = np.cos(theta), np.sin(theta)
-    return xy @ np.array([[c, s], [-s, c]]) + t
+    return Similarity2D(1.0, float(theta), (float(t[0]), float(t[1]))).apply(xy)
 
 
 def _inlier_fraction(tree: cKDTree, xy: np.ndarray, theta: float, t: np.ndarray, within_m: float) -> float:
