@@ -1,9 +1,15 @@
-"""``python -m fprepro reproduce``: run every notebook headless with papermill.
+"""``python -m fprepro reproduce``: run every notebook headless with papermill, side by side where their inputs allow.
 
 Executed notebooks go to ``results/notebooks/`` (and as HTML beside them), figures to
 ``results/figures/`` (the notebooks save them there), and ``results/index.html`` shows Table II and
 Table III beside the paper's numbers with every figure (:mod:`fprepro.eval.report`).  The profile (``quick`` or ``full``) is passed
 as the ``profile`` parameter and as ``FPREPRO_PROFILE``.
+
+Every core busy: up to ``--jobs`` notebooks run at once (default: the machine's cores), longest expected
+first (the last run's time of each); a notebook starts only when the notebooks it reads from
+(:data:`READS`) have finished.  One line is printed per notebook as it finishes, with its time beside the
+profile's budget per notebook (:data:`NOTEBOOK_BUDGET_S`), and at the end the run's CPU use: user + sys
+time of this process and all it started, over wall time x cores.
 
 Resumable: a notebook executed before from the same notebook file, profile and version of the kit
 (:func:`fprepro.paths.kit_version`: the package's source, ``environment/``, ``data/``) is skipped;
@@ -14,12 +20,22 @@ from __future__ import annotations
 
 import json
 import os
+import resource
+import threading
 import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
 
 from fprepro.console import HEADLESS_ENV, quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.paths import NOTEBOOKS, config_hash, file_sha256, kit_version, results_dir
+from fprepro.timing import cores
+
+# What a notebook reads that another notebook writes: it starts only after those have finished.
+# 09 reuses Table II (written by 06) and Table III (written by 08) from results/tables instead of recomputing them.
+READS = {"09_reproduce_tables": ("06_particle_filter", "08_navigation")}
+NOTEBOOK_BUDGET_S = {"quick": 90.0, "full": None}     # the most one notebook may take (quick: a first look)
+RUN_BUDGET_MIN = {"quick": 8.0, "full": 90.0}          # the whole run, set-up included (README)
 
 
 def notebooks() -> list:
@@ -36,14 +52,16 @@ def notebook_parameters(book: Path, profile: str) -> dict:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("reproduce", help="run every notebook headless (papermill) into results/",
-                       description="Execute notebooks/NN_*.ipynb in order with papermill; executed copies "
-                                   "go to results/notebooks/, figures to results/figures/.")
+                       description="Execute notebooks/NN_*.ipynb with papermill, side by side where their inputs "
+                                   "allow; executed copies go to results/notebooks/, figures to results/figures/.")
     p.add_argument("--profile", choices=("quick", "full"), default="quick",
-                   help="quick: a minute or two per notebook; full: the paper-scale run")
+                   help="quick: a first look, every section at small size; full: the paper-scale run")
     p.add_argument("--only", nargs="*", default=None, metavar="NN",
                    help="run only the notebooks whose number is given (e.g. 01 02)")
     p.add_argument("--force", action="store_true", help="rerun every notebook, even those already run from "
                    "the same notebook, profile and version of the kit")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="notebooks run at once (default: the machine's cores)")
     p.set_defaults(func=run_reproduce)
 
 
@@ -63,39 +81,106 @@ def write_stamps(out: Path, stamps: dict) -> None:
     tmp.replace(out / "stamps.json")
 
 
-def run_reproduce(args) -> int:
+def ready(book: Path, pending: set) -> bool:
+    """Whether ``book`` may start: none of the notebooks it reads (:data:`READS`) is still to run."""
+    return not any(dep in pending for dep in READS.get(book.stem, ()))
+
+
+def schedule_order(books: list, stamps: dict) -> list:
+    """``books`` longest expected first (the last run's seconds; an unknown one first of all), ties by number."""
+    return sorted(books, key=lambda b: (-stamps.get(b.name, {}).get("seconds", float("inf")), b.name))
+
+
+def cpu_seconds() -> float:
+    """User + sys seconds of this process and of every process it started that has ended."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def budget_note(seconds: float, profile: str) -> str:
+    budget = NOTEBOOK_BUDGET_S[profile]
+    if budget is None:
+        return ""
+    return f" (budget {budget:.0f} s{'' if seconds <= budget else ': OVER'})"
+
+
+def execute(book: Path, out: Path, profile: str) -> float:
+    """Run one notebook with papermill into ``out``; its wall seconds."""
     import papermill as pm   # loaded only for this command (it pulls in nbclient, jupyter)
+    t = time.perf_counter()
+    pm.execute_notebook(str(book), str(out / book.name), parameters=notebook_parameters(book, profile),
+                        cwd=str(book.parent), progress_bar=False, kernel_name="python3")
+    return time.perf_counter() - t
+
+
+def run_reproduce(args) -> int:
     books = notebooks()
     if args.only:
         books = [b for b in books if b.name[:2] in set(args.only)]
         if not books:
             raise FpreproError(f"no notebook numbered {' '.join(args.only)} in {NOTEBOOKS}")
+    jobs = args.jobs or cores()
+    if jobs < 1:
+        raise FpreproError(f"--jobs must be at least 1, got {jobs}")
     out = results_dir("notebooks")
     os.environ["FPREPRO_PROFILE"] = args.profile
     os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (console.headless)
     timings, stamps, kit = {}, read_stamps(out), kit_version()
-    start = time.perf_counter()
-    for n, book in enumerate(books, 1):
-        key = stage_key(book, args.profile, kit)
+    start, cpu0 = time.perf_counter(), cpu_seconds()
+    todo = []
+    for book in books:
         done = stamps.get(book.name, {})
-        if not args.force and done.get("key") == key and (out / book.name).exists():
-            print(f"[{n}/{len(books)}] {book.name}: done before from the same notebook, profile and kit "
+        if not args.force and done.get("key") == stage_key(book, args.profile, kit) and (out / book.name).exists():
+            print(f"{book.name}: done before from the same notebook, profile and kit "
                   f"({done['seconds']:.0f} s then); skipped -> {out / book.name}", flush=True)
-            continue
-        t = time.perf_counter()
-        with quiet_fds(stdout=False, stderr=True):     # the kernel's start-up warnings; failures still raise
-            pm.execute_notebook(str(book), str(out / book.name), parameters=notebook_parameters(book, args.profile),
-                                cwd=str(book.parent), progress_bar=False, kernel_name="python3")
-        timings[book.stem] = time.perf_counter() - t
-        stamps[book.name] = {"key": key, "seconds": round(timings[book.stem], 1), "profile": args.profile}
-        write_stamps(out, stamps)
-        print(f"[{n}/{len(books)}] {book.name}: ok in {timings[book.stem]:.0f} s "
-              f"({(time.perf_counter() - start) / 60:.1f} min so far) -> {out / book.name}", flush=True)
+        else:
+            todo.append(book)
+    run_side_by_side(schedule_order(todo, stamps), jobs, out, args.profile, stamps, kit, timings, start, len(books))
     from fprepro.eval.report import export_notebooks, write_index   # nbconvert: loaded only for this command
     export_notebooks(out)
     earlier = {Path(name).stem: v["seconds"] for name, v in stamps.items() if v.get("profile") == args.profile}
     index = write_index(args.profile, timings={**earlier, **timings})   # every notebook's last run of the profile
-    ran = sum(b.stem in timings for b in books)
-    print(f"{ran} notebook(s) executed, {len(books) - ran} skipped as done before; figures in "
+    wall = time.perf_counter() - start
+    share = (cpu_seconds() - cpu0) / max(wall * cores(), 1e-9)
+    print(f"{len(timings)} notebook(s) executed, {len(books) - len(timings)} skipped as done before, in "
+          f"{wall / 60:.1f} min on {jobs} at once; CPU use {100 * share:.0f} % of {cores()} cores; figures in "
           f"{results_dir('figures')}; the page: {index}")
     return 0
+
+
+def run_side_by_side(todo: list, jobs: int, out: Path, profile: str, stamps: dict, kit: str, timings: dict,
+                     start: float, total: int) -> None:
+    """Execute ``todo`` (in that order of preference) ``jobs`` at a time, each once the notebooks it reads have
+    finished; stamps each as it finishes and prints one line.  The first failure stops new starts and is raised
+    once the running ones have finished."""
+    pending, running, lock, failure = {b.stem for b in todo}, {}, threading.Lock(), None
+    queue = list(todo)
+    with quiet_fds(stdout=False, stderr=True), ThreadPoolExecutor(max_workers=jobs) as pool:   # kernels' warnings
+        while queue or running:
+            while failure is None and queue and len(running) < jobs:
+                book = next((b for b in queue if ready(b, pending)), None)
+                if book is None:
+                    break
+                queue.remove(book)
+                running[pool.submit(execute, book, out, profile)] = book
+            if not running:
+                break
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                book = running.pop(fut)
+                pending.discard(book.stem)
+                if fut.exception() is not None:
+                    failure = failure or fut.exception()
+                    continue
+                seconds = fut.result()
+                with lock:
+                    timings[book.stem] = seconds
+                    stamps[book.name] = {"key": stage_key(book, profile, kit), "seconds": round(seconds, 1),
+                                         "profile": profile}
+                    write_stamps(out, stamps)
+                print(f"[{len(timings)}/{total}] {book.name}: ok in {seconds:.0f} s{budget_note(seconds, profile)} "
+                      f"({(time.perf_counter() - start) / 60:.1f} min so far) -> {out / book.name}", flush=True)
+            if failure is not None and not running:
+                break
+    if failure is not None:
+        raise failure

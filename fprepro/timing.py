@@ -1,10 +1,11 @@
-"""Timing for the benchmarks (``python -m fprepro bench ...``): medians of repeats.
+"""Timing for the benchmarks (``python -m fprepro bench ...``): medians of repeats; the cores a run may fill.
 
 The machines are noisy, so every benchmark reports medians, and times a peer
 in the same run so that the ratio, not the absolute number, is what counts.
 """
 from __future__ import annotations
 
+import os
 import time
 from typing import Callable
 
@@ -21,3 +22,9 @@ def median_time(fn: Callable[[], object], repeats: int, warmup: int = 1) -> floa
         fn()
         times.append(time.perf_counter() - t)
     return float(np.median(times))
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity; every core busy is the default of the sweeps and
+    of ``reproduce``)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

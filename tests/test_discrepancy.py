@@ -115,10 +115,11 @@ def test_table_and_answers_from_known_rows():
     amcl, ours = "AMCL (s=1.0)", "Ours (kit: outlier floor + sensor resetting)"
     rows = []
     for i in range(2):
-        for c, a, ate_amcl, ate_ours in ((0.0, 0.0, 0.1, 0.2), (0.1, 0.0, 0.8 + i, 0.3),
+        for c, a, ate_amcl, ate_ours in ((0.0, 0.0, 0.1, 0.2), (0.05, 0.0, 0.5, 0.3), (0.1, 0.0, 0.8 + i, 0.3),
                                          (0.0, 0.05, 0.2, 0.3), (0.0, 0.10, 0.3, 2.0)):
             rows += [_row(amcl, c, a, i, ate_m=ate_amcl), _row(ours, c, a, i, ate_m=ate_ours)]
-        for c, a, ok in ((0.0, 0.0, (True, True)), (0.1, 0.0, (True, False)), (0.0, 0.05, (True, True)),
+        for c, a, ok in ((0.0, 0.0, (True, True)), (0.05, 0.0, (True, True)), (0.1, 0.0, (True, False)),
+                         (0.0, 0.05, (True, True)),
                          (0.0, 0.10, (False, False))):
             rows += [_row("SLAM (paper)", c, a, i, route=k, success=s, spl=0.8 * s) for k, s in enumerate(ok)]
     t = dq.discrepancy_from_rows(rows)
@@ -137,6 +138,9 @@ def test_table_and_answers_from_known_rows():
     text = "\n".join(dq.findings(t))
     assert "stops at aspect error 10 %" in text and "tolerates 5 % aspect-ratio error" in text
     assert "AMCL at the true (mean) scale is the best localization row at clutter 0, aspect error 0 %" in text
+    two = dq.discrepancy_from_rows([r for r in rows if r["clutter"] != 0.05])     # two worlds on the clutter axis
+    assert dq.findings(two) == [f"- {dq.not_judged(two)}"] and "Not judged at" in dq.not_judged(two)
+    assert dq.not_judged(two).startswith("Not judged at full size: 2 worlds per axis, 2 seed(s);")
 
 
 def test_a_real_discrepancy_episode_runs_in_its_as_built_world():

@@ -8,12 +8,19 @@ built to reproduce.  The others are reported, whichever way they fall.
 An ordering is judged with its spread (:func:`ordering`): every table cell is a mean over seeds with its
 std, and "a beats b" holds only when a is better by more than the larger of the two stds; a difference
 within it is a tie, not a win.  With one seed the stds are zero and only equal values tie.
+
+A verdict needs a table big enough to bear it (:class:`Size`): each claim states the size it needs
+(:data:`NEEDS`), and on a smaller table -- the quick profile's first look: few routes, one seed -- its verdict
+is ``not judged`` with the sizes said ("not judged at quick size: 1 route, 1 seed; the full profile judges
+it"), never a HOLDS or FAILS that two routes cannot bear.  The orderings of Table II's asserted claims differ
+by a factor of several on every scene, so one seed on every evaluation scene bears them; the close orderings
+need a spread over seeds, and Table III's success rates need the paper's eight routes per scene.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-VERDICTS = ("holds", "tie", "fails")
+VERDICTS = ("holds", "tie", "fails", "not judged")   # worst last
 
 AMCL = {s: f"AMCL (s={s})" for s in ("1.0", "0.5", "2.0")}
 LI = {s: f"Li et al. (s={s})" for s in ("0.5", "2.0")}
@@ -38,6 +45,41 @@ class Cell:
 
 
 @dataclass(frozen=True)
+class Size:
+    """How much a table holds: seeds, and routes per scene (Table III; 0 for Table II's recordings)."""
+    seeds: int
+    routes: int = 0
+
+    def covers(self, need: "Size") -> bool:
+        return self.seeds >= need.seeds and self.routes >= need.routes
+
+    def words(self) -> str:
+        parts = ([f"{self.routes} route{'s' * (self.routes != 1)} per scene"] if self.routes else []) + \
+            [f"{self.seeds} seed{'s' * (self.seeds != 1)}"]
+        return ", ".join(parts)
+
+
+CLOSE, WIDE = "close", "wide"
+NEEDS = {("II", WIDE): Size(1), ("II", CLOSE): Size(3), ("III", CLOSE): Size(3, 8)}   # what a verdict needs
+
+
+def table_size(table: dict) -> Size:
+    """The size of a Table II or Table III dict: its seeds and its fewest routes on a scene."""
+    routes = [len(v.get("routes", [])) for row in table["rows"].values() for sc, v in row.items()
+              if sc != "average" and isinstance(v, dict) and "routes" in v]
+    return Size(int(table.get("seeds", 1)), min(routes) if routes else 0)
+
+
+def judged(verdict: str, table: dict, need: Size) -> tuple[str, str]:
+    """``verdict`` if ``table`` is as big as ``need``, else ``not judged`` and why (the reason's text)."""
+    size = table_size(table)
+    if size.covers(need):
+        return verdict, ""
+    return "not judged", (f"not judged at {table.get('profile', 'this')} size: {size.words()}; it needs "
+                          f"{need.words()} (the full profile judges it)")
+
+
+@dataclass(frozen=True)
 class Claim:
     table: str
     paper: str          # what the paper claims
@@ -49,6 +91,16 @@ class Claim:
     @property
     def holds(self) -> bool:
         return self.verdict == "holds"
+
+    @property
+    def judged(self) -> bool:
+        return self.verdict != "not judged"
+
+
+def sized(claim: Claim, table: dict, kind: str) -> Claim:
+    """``claim`` with its verdict withheld where ``table`` is smaller than claims of ``kind`` need (:data:`NEEDS`)."""
+    verdict, why = judged(claim.verdict, table, NEEDS[claim.table, kind])
+    return claim if not why else Claim(claim.table, claim.paper, verdict, claim.kit, claim.asserted, why)
 
 
 def ordering(better: Cell, worse: Cell, lower_is_better: bool) -> str:
@@ -102,21 +154,24 @@ def table2_claims(t2: dict, discrepancy: dict | None = None) -> list[Claim]:
     ours = max((a[OURS_KIT], a[OURS_PAPER]), key=lambda c: c.mean)
     li_best = min((a[LI[s]] for s in LI), key=lambda c: c.mean)
     li_vs_amcl = [ordering(a[LI[s]], a[AMCL[s]], True) for s in LI]
-    return [
-        Claim("II", "AMCL with the true scale (s=1.0) has the lowest ATE of all rows", best_of(AMCL["1.0"], rows, True),
-              f"lowest: {best} {a[best]} m; AMCL (s=1.0) {a[AMCL['1.0']]} m", False,
-              _amcl_reason(a, best, discrepancy)),
-        Claim("II", "AMCL is best at the true scale: s=1.0 beats s=0.5 and s=2.0", ordering(a[AMCL["1.0"]], wrong, True),
-              f"s=1.0 {a[AMCL['1.0']]} m; s=0.5 {a[AMCL['0.5']]} m; s=2.0 {a[AMCL['2.0']]} m", True),
-        Claim("II", "ours, never told the scale, beats AMCL on a wrongly scaled map (s=0.5, 2.0)",
-              ordering(ours, wrong, True),
-              f"ours {a[OURS_PAPER]} m (paper's filter), {a[OURS_KIT]} m (kit's); scaleless AMCL at best {wrong} m", True),
-        Claim("II", "Li et al.'s junction resets improve on AMCL at the same wrong scale",
-              max(li_vs_amcl, key=VERDICTS.index),
-              "; ".join(f"s={s}: Li {a[LI[s]]} m, AMCL {a[AMCL[s]]} m" for s in LI), False),
-        Claim("II", "ours beats Li et al.", ordering(a[OURS_PAPER], li_best, True),
-              f"ours {a[OURS_PAPER]} m; Li et al. at best {li_best} m", False),
+    claims = [
+        (CLOSE, Claim("II", "AMCL with the true scale (s=1.0) has the lowest ATE of all rows",
+                      best_of(AMCL["1.0"], rows, True), f"lowest: {best} {a[best]} m; AMCL (s=1.0) {a[AMCL['1.0']]} m",
+                      False, _amcl_reason(a, best, discrepancy))),
+        (WIDE, Claim("II", "AMCL is best at the true scale: s=1.0 beats s=0.5 and s=2.0",
+                     ordering(a[AMCL["1.0"]], wrong, True),
+                     f"s=1.0 {a[AMCL['1.0']]} m; s=0.5 {a[AMCL['0.5']]} m; s=2.0 {a[AMCL['2.0']]} m", True)),
+        (WIDE, Claim("II", "ours, never told the scale, beats AMCL on a wrongly scaled map (s=0.5, 2.0)",
+                     ordering(ours, wrong, True),
+                     f"ours {a[OURS_PAPER]} m (paper's filter), {a[OURS_KIT]} m (kit's); scaleless AMCL at best "
+                     f"{wrong} m", True)),
+        (CLOSE, Claim("II", "Li et al.'s junction resets improve on AMCL at the same wrong scale",
+                      max(li_vs_amcl, key=VERDICTS.index),
+                      "; ".join(f"s={s}: Li {a[LI[s]]} m, AMCL {a[AMCL[s]]} m" for s in LI), False)),
+        (CLOSE, Claim("II", "ours beats Li et al.", ordering(a[OURS_PAPER], li_best, True),
+                      f"ours {a[OURS_PAPER]} m; Li et al. at best {li_best} m", False)),
     ]
+    return [sized(c, t2, kind) for kind, c in claims]
 
 
 def table3_claims(t3: dict) -> list[Claim]:
@@ -143,7 +198,7 @@ def table3_claims(t3: dict) -> list[Claim]:
             Claim("III", f"SLAM's first route is less efficient than ours, SPL_first ({family})",
                   ordering(first[ours], first[slam], False), f"{slam} {first[slam]}, {ours} {first[ours]}", False),
         ]
-    return out
+    return [sized(c, t3, CLOSE) for c in out]
 
 
 def failed_routes(t3: dict, row: str) -> str:
@@ -156,9 +211,10 @@ def failed_routes(t3: dict, row: str) -> str:
 
 
 def _verdicts(claims: list[Claim]) -> str:
-    label = {"holds": "holds", "tie": "**tie** (within one std)", "fails": "**fails**"}
+    label = {"holds": "holds", "tie": "**tie** (within one std)", "fails": "**fails**", "not judged": "not judged"}
     return "\n".join(f"- {label[c.verdict]}: {c.paper} ({c.kit})"
-                     + (f". Measured reason: {c.reason}" if c.reason and not c.holds else "") for c in claims)
+                      + ((f". Measured reason: {c.reason}" if c.judged else f" -- {c.reason}")
+                         if c.reason and not c.holds else "") for c in claims)
 
 
 def discussion(t2: dict, t3: dict, paper2: dict, paper3: dict) -> str:

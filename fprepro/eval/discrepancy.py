@@ -237,8 +237,34 @@ def _axis_text(axis: str, v) -> str:
     return f"clutter {v:g}" if axis == "clutter" else f"aspect error {100 * v:g} %"
 
 
+MIN_AXIS_POINTS = 3     # sweep points per axis a finding needs: between two points no threshold is located
+
+
+def fewest_axis_points(table: dict) -> int:
+    """The fewest worlds any row of ``table`` has on an axis (the exact empty world counted on both)."""
+    counts = [len(curves[axis]) for group in ("localization", "navigation") for curves in table[group].values()
+              for axis in curves]
+    return min(counts, default=0)
+
+
+def not_judged(table: dict) -> str | None:
+    """Why ``table`` is too small for findings (fewer than :data:`MIN_AXIS_POINTS` worlds on an axis), or None."""
+    fewest = fewest_axis_points(table)
+    if fewest >= MIN_AXIS_POINTS:
+        return None
+    design = table.get("design", table["profile"])
+    full = len(CLUTTER_DENSITIES), len(ASBUILT_LEVELS)
+    return (f"Not judged at {design} size: {fewest} worlds per axis, {table['seeds']} seed(s); where a method stops "
+            f"working and what a one-scale fit tolerates need {MIN_AXIS_POINTS} or more per axis (the full design, "
+            f"{min(full)}+ per axis, judges it: `reproduce --profile full`). The measured values are in the figure.")
+
+
 def findings(table: dict) -> list[str]:
-    """The sweep's answers, written from its numbers only (Markdown bullet lines)."""
+    """The sweep's answers, written from its numbers only (Markdown bullet lines); one line saying so where
+    the design is too small to bear them (:func:`not_judged`)."""
+    why = not_judged(table)
+    if why is not None:
+        return [f"- {why}"]
     lines = []
     for row, axes in stops_working(table).items():
         parts = [f"{a}: " + ("works over the whole axis" if v is None else f"stops at {_axis_text(a, v)}")

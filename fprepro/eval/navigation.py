@@ -319,7 +319,7 @@ def table3_row(label: str) -> Table3Row:
         if row.label == label:
             return row
     raise FpreproError(f"no Table III row {label!r}; its rows: {', '.join(r.label for r in TABLE3_ROWS)}")
-PROFILE_ROUTES = {"quick": 2, "full": 8}
+PROFILE_ROUTES = {"quick": 1, "full": 8}     # quick: a first look (its claims are not judged)
 PROFILE_SCENES = {"quick": ("hm3d_1",), "full": None}      # None: every evaluation scene
 
 

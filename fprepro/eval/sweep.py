@@ -49,6 +49,7 @@ from fprepro.localization.localizer import PreparedFloorplan
 from fprepro.memory import keep_freed_memory
 from fprepro.paths import REPO, cache_dir, config_hash, kit_version, results_dir
 from fprepro.sim.config import Environment, load_environment
+from fprepro.timing import cores
 
 from fprepro.eval.experiment_names import EXPERIMENTS
 SCALES_GIVEN = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)     # the scale handed to AMCL, times the true one
@@ -784,9 +785,9 @@ def run_version(tasks: list[EpisodeTask], swapped: str = "") -> str:
                         "seeds": [t.seed for t in tasks]})
 
 
-def default_workers(seeds: int) -> int:
-    """One process for one seed, else up to two (the kit's 2-core machine; more with ``--workers``)."""
-    return 1 if seeds == 1 else max(1, min(2, os.cpu_count() or 1))
+def default_workers() -> int:
+    """One worker process per core (every core busy; ``--workers`` or ``workers=`` sets another number)."""
+    return cores()
 
 
 def table2(profile: str = "quick", seeds: int = 1, scenes=None, progress=print, standins: bool = True,
@@ -797,7 +798,7 @@ def table2(profile: str = "quick", seeds: int = 1, scenes=None, progress=print, 
     env = load_environment()
     if scenes is None:
         scenes = tuple(env.evaluation_scenes) + (tuple(env.standin_scenes) if standins else ())
-    table, _ = run_experiment("table2", profile, seeds, root, scenes, default_workers(seeds) if workers is None
+    table, _ = run_experiment("table2", profile, seeds, root, scenes, default_workers() if workers is None
                               else workers, scheduler, progress, cache, reuse=reuse, rows=rows)
     return table
 
@@ -808,7 +809,7 @@ def table3(profile: str = "quick", seeds: int = 1, progress=print, episodes: dic
     """Paper Table III (:func:`table3_from_rows`).  ``episodes`` (optional, a dict) receives every run's
     :class:`RouteResult` list under ``(row, scene, seed index)``, trajectories included, for figures."""
     keep = {} if episodes is not None else None
-    table, _ = run_experiment("table3", profile, seeds, root, scenes, default_workers(seeds) if workers is None
+    table, _ = run_experiment("table3", profile, seeds, root, scenes, default_workers() if workers is None
                               else workers, scheduler, progress, cache, keep=keep, reuse=reuse, rows=rows)
     if episodes is not None:
         episodes.update({(t.row, t.scene, t.seed_index): results for t, results in keep.items()})
