@@ -36,7 +36,7 @@ class RobotSpec:
     max_step: float = 0.05
 
 
-LIDAR_BACKENDS = ("embree", "pybullet")      # the simulator's ray engines (fprepro.sim.lidar)
+LIDAR_BACKENDS = ("walls", "embree", "pybullet")      # the simulator's ray engines (fprepro.sim.lidar)
 
 
 @dataclass(frozen=True)
@@ -85,6 +85,7 @@ class PerceptionSpec:
     boundary_far_window: float = 0.12          # m: the far cluster of the kit's estimator (perception.boundary)
     occupied_decay: float = 0.0                # log-odds per frame off every occupied cell, with noisy odometry only
     scan_matching: bool = False                # kit: the odometry pose aligned with the map, noisy odometry only
+    kernel: str = "numba"                      # the map's and the outer boundary's kernels: numba, or the numpy reference
 
 
 @dataclass(frozen=True)

@@ -72,9 +72,11 @@ def cast_batch(client, start: np.ndarray, end: np.ndarray, threads: int = 2) -> 
 class RayCaster(Protocol):
     """Where rays stop in one world."""
 
-    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float) -> np.ndarray:
+    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float,
+             columns: np.ndarray | None = None) -> np.ndarray:
         """Distance ``(N,)`` along each unit ray ``origins + t * directions`` (N, 3) to its first hit within
-        ``length`` metres; ``inf`` for a miss."""
+        ``length`` metres; ``inf`` for a miss.  ``columns`` (N,), optional: rays of one index share their origin
+        and azimuth (a LiDAR's rings); a caster may use that, the answer is the same."""
 
 
 class BulletCaster:
@@ -90,7 +92,8 @@ class BulletCaster:
         self.client = new_client()
         concave_mesh_body(self.client, vertices, triangles)
 
-    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float) -> np.ndarray:
+    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float,
+             columns: np.ndarray | None = None) -> np.ndarray:
         frac, body = cast_batch(self.client, origins, origins + length * directions, self.threads)
         return np.where(body >= 0, frac * length, np.inf)
 
@@ -111,7 +114,8 @@ class EmbreeCaster:
         self.mesh = TriangleMesh(self.scene, np.ascontiguousarray(vertices, np.float32),
                                  np.ascontiguousarray(triangles, np.int32))
 
-    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float) -> np.ndarray:
+    def cast(self, origins: np.ndarray, directions: np.ndarray, length: float,
+             columns: np.ndarray | None = None) -> np.ndarray:
         limit = np.float32(length)
         t = self.scene.run(np.ascontiguousarray(origins, np.float32), np.ascontiguousarray(directions, np.float32),
                            dists=np.full(origins.shape[0], limit), query="DISTANCE")   # tfar, written in place
@@ -129,6 +133,9 @@ def world_caster(world, backend: str, threads: int = 2) -> RayCaster:
 def make_caster(backend: str, world, threads: int = 2) -> RayCaster:
     """The ray caster of ``backend`` (:data:`BACKENDS`) for a :class:`fprepro.sim.world.World` (``threads``:
     rayTestBatch's, for the pybullet backend)."""
+    if backend == "walls":
+        from fprepro.sim.lidar_walls import WallsCaster     # numba: only where this backend is used
+        return WallsCaster(world)
     if backend == "embree":
         return EmbreeCaster(*world.mesh)
     if backend == "pybullet":
@@ -174,7 +181,7 @@ class Lidar:
         :class:`~fprepro.sim.world.World`, cast by ``backend`` (default ``[lidar] backend``)."""
         start, d = self.origins_and_directions(pose, height)
         caster = world_caster(world, backend or self.spec.backend, self.spec.threads)
-        t = caster.cast(start, d, self.spec.max_range)
+        t = caster.cast(start, d, self.spec.max_range, self.step)
         hit = np.isfinite(t) & (t >= self.spec.min_range)
         r = t[hit]
         if noise and self.spec.range_noise_sigma > 0:

@@ -51,6 +51,7 @@ from fprepro.geometry import FloorplanToWorld, check_scale, pixels_to_meters
 from fprepro.sim.config import EXACT, AsBuiltSpec, ClutterSpec, FurnitureKind
 
 FLOOR_THICKNESS = 0.1
+SLAB_MARGIN = 1.0           # the floor and ceiling slabs reach this far beyond the world grid (m)
 WALL_RGBA = (0.55, 0.55, 0.6, 1.0)
 LOW_RGBA = (0.9, 0.6, 0.2, 1.0)
 TALL_RGBA = (0.2, 0.45, 0.85, 1.0)
@@ -533,9 +534,10 @@ def build_world(plan: Floorplan, meters_per_pixel: float, clutter: ClutterSpec |
                             wall_height)
     walls = concave_mesh_body(client, verts, tris, _wall_visual(client, free, s, wall_height))
     w, h = free.shape[1] * s, free.shape[0] * s
-    slabs = [((-1, -1, -FLOOR_THICKNESS), (w + 1, h + 1, 0))]
+    m = SLAB_MARGIN
+    slabs = [((-m, -m, -FLOOR_THICKNESS), (w + m, h + m, 0))]
     if ceiling:
-        slabs.append(((-1, -1, wall_height), (w + 1, h + 1, wall_height + FLOOR_THICKNESS)))
+        slabs.append(((-m, -m, wall_height), (w + m, h + m, wall_height + FLOOR_THICKNESS)))
     floor = _box(client, *slabs[0], FLOOR_RGBA)
     ceil = _box(client, *slabs[1]) if ceiling else None
     boxes = slabs + [((p.x0, p.y0, 0), (p.x1, p.y1, p.height)) for p in pieces]
