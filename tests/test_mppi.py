@@ -137,3 +137,32 @@ def test_bad_config_raises_one_line(field, value):
 def test_bad_path_raises_one_line():
     with pytest.raises(FpreproError, match="path"):
         Mppi().command((0.0, 0.0, 0.0), np.zeros((0, 2)), None)
+
+
+@pytest.mark.parametrize("with_box", [True, False])
+def test_compiled_scores_equal_the_numpy_reference(with_box):
+    """The numba pass (fprepro.navigation.mppi_kernels) scores every rollout as the numpy terms do, to 1e-12
+    relative: obstacles (collisions, the inflation band, off the grid), heading near and far from the target,
+    a curved path."""
+    field = box_field() if with_box else None
+    path = np.array([[0.0, 0.0], [1.5, 0.8], [3.0, 0.0], [4.0, -1.0]])
+    for seed in range(3):
+        fast, ref = (Mppi(MppiConfig(kernel=k), np.random.default_rng(seed)) for k in ("numba", "numpy"))
+        for m in (fast, ref):
+            m.nominal[:] = [0.3, 0.2]            # a nonzero nominal: the control term counts
+        pose = np.array([1.2 * seed, 0.1, 0.3 * seed])
+        a, b = (m.command(pose, path, field) for m in (fast, ref))
+        np.testing.assert_allclose(fast.last_costs, ref.last_costs, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(a, b, rtol=1e-9)
+        assert fast.last_costs.max() > 1e3 or not with_box or seed != 1
+
+
+def test_compiled_and_numpy_drive_round_the_box_alike():
+    """The same drive for 150 steps to a micrometre; the sums' other order (1e-16 per score) then grows, as
+    any rounding does through the weights' exp(-S / lambda), so later the two drives only both arrive."""
+    field, goal = box_field(), np.array([4.0, 0.0])
+    path = np.array([[0.0, 0.0], goal])
+    runs = [simulate(Mppi(MppiConfig(kernel=k), np.random.default_rng(2)), path, field, goal, 400, 0.3)
+            for k in ("numba", "numpy")]
+    np.testing.assert_allclose(runs[0][:150], runs[1][:150], atol=1e-6)
+    assert all(np.hypot(*(r[-1, :2] - goal)) < 0.3 and field.distance(r[:, :2]).min() >= 0.2 for r in runs)

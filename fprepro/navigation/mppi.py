@@ -42,7 +42,8 @@ One :meth:`Mppi.command` call (Williams et al., "Information theoretic MPC", 201
 5. **Command** ``u_0`` (clipped), then **warm start**: shift ``u`` by one step (the last step is
    repeated) for the next call.
 
-Everything is vectorised over the samples; no global state, every draw comes from the
+Everything is vectorised over the samples (``kernel = "numpy"``, the reference) or scored in one compiled
+pass (``kernel = "numba"``, the default: :mod:`fprepro.navigation.mppi_kernels`); no global state, every draw comes from the
 ``numpy.random.Generator`` given to :class:`Mppi`.  Units: metres, seconds, radians.
 """
 from __future__ import annotations
@@ -54,9 +55,12 @@ from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
 from fprepro.errors import FpreproError
+from fprepro.navigation.mppi_kernels import candidate_points, rollout_costs
 
 OFF_GRID_DISTANCE = 10.0        # metres: the clearance of a point off the obstacle grid (treated as far)
 PATH_SPACING = 0.05             # metres between the points of the densified global path
+HEADING_NEAR_M = 0.3            # metres: within this of the lookahead point the heading term is 0
+KERNELS = ("numba", "numpy")    # MppiConfig.kernel: the compiled scores, or the numpy reference
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,7 @@ class MppiConfig:
     inflation_m: float = 0.25       # width of the inflation band beyond robot_radius
     robot_radius: float = 0.2       # m
     lookahead_m: float = 1.0        # m along the path ahead of the pose's nearest path point
+    kernel: str = "numba"           # the rollout scores: numba (fprepro.navigation.mppi_kernels) or the numpy reference
 
     def __post_init__(self):
         checks = [
@@ -102,6 +107,9 @@ class MppiConfig:
             ("robot_radius", self.robot_radius > 0, "> 0 m"),
             ("lookahead_m", self.lookahead_m >= 0, ">= 0 m"),
         ]
+        if self.kernel not in KERNELS:
+            raise FpreproError(f"MppiConfig.kernel = {self.kernel!r} is not allowed; it must be one of "
+                               f"{', '.join(KERNELS)} (robot.toml [mppi]).")
         for name, ok, allowed in checks:
             value = getattr(self, name)
             if not np.isfinite(value) or not ok:
@@ -219,7 +227,7 @@ class _PathIndex:
         return np.array([np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])])
 
 
-def _heading_error(states: np.ndarray, target: np.ndarray, near: float = 0.3) -> np.ndarray:
+def _heading_error(states: np.ndarray, target: np.ndarray, near: float = HEADING_NEAR_M) -> np.ndarray:
     """``|theta - bearing to target|`` (rad, in [0, pi]) per state ``(..., 3)``; 0 within ``near`` m of the
     target, where the bearing is meaningless."""
     d = target - states[..., :2]
@@ -289,6 +297,8 @@ class Mppi:
     def _costs(self, states, eps, index: _PathIndex, target, obstacles) -> np.ndarray:
         """Cost ``S_k`` of every rollout: path tracking + progress + heading + obstacle + control."""
         cfg = self.config
+        if cfg.kernel == "numba":
+            return self._compiled_costs(states, eps, index, target, obstacles)
         xy = states[:, 1:, :2]
         cost = cfg.path_weight * index.distance(xy).mean(axis=1)
         cost += cfg.progress_weight * np.hypot(*(xy[:, -1] - target).T)
@@ -298,6 +308,21 @@ class Mppi:
         inv_var = np.divide(1.0, cfg.sigma ** 2, out=np.zeros(2), where=cfg.sigma > 0)
         cost += cfg.gamma * np.einsum("td,ktd->k", self.nominal * inv_var, eps)
         return cost
+
+    def _compiled_costs(self, states, eps, index: _PathIndex, target, obstacles) -> np.ndarray:
+        """:meth:`_costs` in one numba pass (:func:`fprepro.navigation.mppi_kernels.rollout_costs`)."""
+        cfg = self.config
+        inv_var = np.divide(1.0, cfg.sigma ** 2, out=np.zeros(2), where=cfg.sigma > 0)
+        if obstacles is None:
+            clear, field = np.zeros((1, 1)), np.zeros(5)
+        else:
+            clear = obstacles.clearance
+            field = np.array([obstacles.origin[0], obstacles.origin[1], obstacles.cell, OFF_GRID_DISTANCE, 1.0])
+        weights = np.array([cfg.path_weight, cfg.progress_weight, cfg.heading_weight, cfg.obstacle_weight,
+                            cfg.collision_cost, cfg.inflation_m, cfg.robot_radius, cfg.gamma])
+        path = candidate_points(index.points, states[0, 0, :2], states[:, 1:, :2])
+        return rollout_costs(states, eps, np.ascontiguousarray(self.nominal), inv_var, path,
+                             np.asarray(target, float), np.ascontiguousarray(clear, float), field, weights, HEADING_NEAR_M)
 
     def _obstacle_cost(self, d: np.ndarray) -> np.ndarray:
         """Per-state obstacle cost from the clearance ``d`` (m)."""
