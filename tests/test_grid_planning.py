@@ -249,3 +249,24 @@ def test_no_detour_where_the_path_is_clear_or_where_no_way_round_is_short_enough
     assert local_detour(np.array([[2.0, 1.0], [8.0, 1.0]]), field, seen, 0.2, ahead_m=1.0) is None   # beyond the look
     closed, seen_closed = _corridor(gap_m=0.3)           # narrower than the robot: no way round
     assert local_detour(np.array([[2.0, 1.0], [8.0, 1.0]]), closed, seen_closed, 0.2) is None
+
+
+def test_compiled_astar_gives_the_numpy_references_path_cell_for_cell():
+    """Random clutter and open rooms with blocks (where equal-cost paths tie and the heap's key order decides):
+    the numba search and the numpy reference return the same cells, or both none."""
+    rng = np.random.default_rng(7)
+    for trial in range(24):
+        h, w = (int(v) for v in rng.integers(20, 160, 2))
+        if trial % 2:
+            free = rng.random((h, w)) > rng.uniform(0.05, 0.35)
+        else:
+            free = np.ones((h, w), bool)
+            for _ in range(int(rng.integers(1, 10))):
+                r, c = int(rng.integers(0, h)), int(rng.integers(0, w))
+                free[r:r + int(rng.integers(3, 40)), c:c + int(rng.integers(3, 40))] = False
+        cells = np.argwhere(free)
+        a, b = (tuple(int(v) for v in cells[i]) for i in rng.integers(len(cells), size=2))
+        fast, ref = grid_astar(free, a, b, kernel="numba"), grid_astar(free, a, b, kernel="numpy")
+        assert (fast is None and ref is None) or np.array_equal(fast, ref), trial
+    with pytest.raises(FpreproError, match="unknown A\\* kernel"):
+        grid_astar(np.ones((3, 3), bool), (0, 0), (2, 2), kernel="cython")

@@ -23,6 +23,7 @@ from __future__ import annotations
 import heapq
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
@@ -35,6 +36,7 @@ SQRT2 = float(np.sqrt(2.0))
 MOVES = np.array([(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)], np.int64)
 MOVE_COST = np.where(np.abs(MOVES).sum(axis=1) == 2, SQRT2, 1.0)
 SNAP_CELLS = 3
+ASTAR_KERNELS = ("numba", "numpy")     # grid_astar: compiled, or the numpy reference
 DETOUR_AHEAD_M = 4.0          # local_detour: the stretch of the global path checked against the egocentric map
 DETOUR_MARGINS_M = (0.1, 0.0)  # ... and the clearance beyond the robot radius its detour keeps (first try, fallback)
 DETOUR_STRETCH, DETOUR_SLACK_M = 2.0, 2.0   # ... and the longest detour: this times the stretch it replaces, plus this
@@ -66,7 +68,8 @@ def check_cell(free: np.ndarray, cell: tuple[int, int], name: str) -> None:
         raise FpreproError(f"A* {name} cell {(r, c)} is not free (occupied or inside the inflated margin)")
 
 
-def grid_astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> np.ndarray | None:
+def grid_astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+               kernel: str = "numba") -> np.ndarray | None:
     """Shortest 8-connected path on ``free`` (bool ``[row, col]``) from ``start`` to ``goal`` (row, col).
 
     Step costs 1 and sqrt(2), octile heuristic (admissible and consistent, so the path is optimal).
@@ -75,7 +78,8 @@ def grid_astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
     without expanding every equally short path.  Returns an ``(n, 2)`` int array of ``(row, col)``
     from start to goal inclusive, or ``None`` if the goal is unreachable.  The search runs on flat
     arrays padded with a blocked border (g, parent, closed, the heuristic and the legal moves of
-    every cell), so the loop does no bounds checks and holds no per-cell Python objects.
+    every cell), so the loop does no bounds checks: compiled (``kernel="numba"``, :func:`astar_search`) or the
+    numpy reference (``"numpy"``, :func:`astar_search_numpy`: one node's moves vectorised), the same path.
     """
     free = np.asarray(free, bool)
     check_cell(free, start, "start")
@@ -88,6 +92,16 @@ def grid_astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
     d_row = np.abs(np.arange(n // wp, dtype=float) - t // wp)[:, None]
     d_col = np.abs(np.arange(wp, dtype=float) - t % wp)[None, :]
     heur = octile(d_row, d_col).reshape(-1)            # to the goal, every padded cell
+    if kernel not in ASTAR_KERNELS:
+        raise FpreproError(f"unknown A* kernel {kernel!r}; use one of {', '.join(ASTAR_KERNELS)}")
+    search = astar_search if kernel == "numba" else astar_search_numpy
+    found, parent = search(legal, off, MOVE_COST, heur, s, t)
+    return trace(parent, s, t, wp) if found else None
+
+
+def astar_search_numpy(legal: np.ndarray, off: np.ndarray, cost: np.ndarray, heur: np.ndarray, s: int, t: int):
+    """The reference of :func:`astar_search`: Python's heap, each node's moves as numpy arrays."""
+    n = legal.shape[0]
     g = np.full(n, np.inf)
     parent = np.full(n, -1, np.int64)
     closed = np.zeros(n, bool)
@@ -98,11 +112,9 @@ def grid_astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
         if closed[cur]:
             continue                                     # a stale entry
         if cur == t:
-            return trace(parent, s, t, wp)
+            return True, parent
         closed[cur] = True
-        nb = cur + off
-        ng = g[cur] + MOVE_COST
-        # with a consistent heuristic a closed cell already has its least g, so no closed test is needed
+        nb, ng = cur + off, g[cur] + cost
         better = legal[cur] & (ng < g[nb] - 1e-9)
         if not better.any():
             continue
@@ -112,7 +124,35 @@ def grid_astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
         hn = heur[nb]
         for key in zip((ng + hn).round(6).tolist(), hn.tolist(), nb.tolist()):
             heapq.heappush(heap, key)
-    return None
+    return False, parent
+
+
+@numba.njit(cache=True)
+def astar_search(legal: np.ndarray, off: np.ndarray, cost: np.ndarray, heur: np.ndarray, s: int, t: int):
+    """The A* loop of :func:`grid_astar` on padded flat cells: ``(goal reached, parent)``.  Heap keys
+    ``(f rounded to 1e-6, h, cell)`` as numpy rounds (``rint(f * 1e6) / 1e6``)."""
+    n = legal.shape[0]
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, np.int64)
+    closed = np.zeros(n, np.bool_)
+    g[s] = 0.0
+    heap = [(np.rint(heur[s] * 1e6) / 1e6, heur[s], np.int64(s))]
+    while len(heap) > 0:
+        cur = heapq.heappop(heap)[2]
+        if closed[cur]:
+            continue                                     # a stale entry
+        if cur == t:
+            return True, parent
+        closed[cur] = True
+        for k in range(off.shape[0]):
+            # with a consistent heuristic a closed cell already has its least g, so no closed test is needed
+            nb = cur + off[k]
+            ng = g[cur] + cost[k]
+            if legal[cur, k] and ng < g[nb] - 1e-9:
+                g[nb] = ng
+                parent[nb] = cur
+                heapq.heappush(heap, (np.rint((ng + heur[nb]) * 1e6) / 1e6, heur[nb], nb))
+    return False, parent
 
 
 def legal_moves(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
