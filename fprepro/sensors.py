@@ -52,7 +52,7 @@ class LidarSpec:
     min_range: float = 0.30
     range_noise_sigma: float = 0.03
     threads: int = 2                   # rayTestBatch numThreads (the pybullet backend)
-    backend: str = "embree"            # the simulator's ray engine: embree or pybullet (fprepro.sim.lidar)
+    backend: str = "walls"             # the simulator's ray engine: walls, embree or pybullet (fprepro.sim.lidar)
 
     @property
     def rays(self) -> int:

@@ -11,11 +11,16 @@ removed; Gaussian range noise ``sigma`` is added along the ray, drawn the same
 way whichever backend cast the frame.  Points come back in the sensor frame
 with their ring index.
 
-Two backends answer "where does this ray stop" (``[lidar] backend`` in
+Three backends answer "where does this ray stop" (``[lidar] backend`` in
 ``environment/robot.toml``); pybullet keeps the world, its bodies and the robot's
 contact model either way:
 
-- ``embree`` (default): Intel Embree through ``embreex``, on one triangle mesh of
+- ``walls`` (default): the world cast the way it is built (:mod:`fprepro.sim.lidar_walls`): one exact grid
+  traversal per azimuth on the building's free mask (``World.free``) gives every ring's wall range, the floor
+  and ceiling in closed form, a numba slab test for the furniture boxes whose azimuth interval the ray falls in;
+  built once per world.  The rings of one azimuth share their horizontal cast (``columns``: the frame's
+  azimuth indices).
+- ``embree``: Intel Embree through ``embreex``, on one triangle mesh of
   every surface of the world (walls, clutter, floor, ceiling: ``World.mesh``), built
   once per world; all rays of a frame in one call, numpy in and out.
 - ``pybullet``: ``rayTestBatch`` on the world's bodies, the reference.  Rays go as
@@ -23,8 +28,9 @@ contact model either way:
   silently returns nothing for an oversized batch), each chunk checked to return
   one result per ray.
 
-Both give the same ranges to well under a millimetre (``tests/test_sim_world.py``;
-``python -m fprepro bench sim`` times them side by side).
+They give the same ranges to well under a millimetre (``tests/test_lidar_walls.py``: walls and Embree on every
+ray of frames at the evaluation scenes' route places; ``tests/test_sim_world.py``: Embree and pybullet;
+``python -m fprepro bench sim`` times all three side by side).
 """
 from __future__ import annotations
 
@@ -169,7 +175,7 @@ class Lidar:
         """Start points (the sensor) and unit directions ``(N, 3)`` in the world of every ray from a sensor at
         ``pose``, ``height``."""
         d = self.rotated(pose)
-        return np.broadcast_to(np.array([pose.x, pose.y, height]), d.shape).copy(), d
+        return np.repeat(np.array([[pose.x, pose.y, height]]), d.shape[0], axis=0), d
 
     def world_rays(self, pose: Pose2D, height: float) -> tuple[np.ndarray, np.ndarray]:
         """Start and end points ``(N, 3)`` in the world of every ray from a sensor at ``pose``, ``height``."""
@@ -182,10 +188,10 @@ class Lidar:
         start, d = self.origins_and_directions(pose, height)
         caster = world_caster(world, backend or self.spec.backend, self.spec.threads)
         t = caster.cast(start, d, self.spec.max_range, self.step)
-        hit = np.isfinite(t) & (t >= self.spec.min_range)
-        r = t[hit]
+        hit = np.flatnonzero(np.isfinite(t) & (t >= self.spec.min_range))
+        r = t.take(hit)
         if noise and self.spec.range_noise_sigma > 0:
             r = r + self.rng.normal(0.0, self.spec.range_noise_sigma, r.size)
-        pts = (self.directions[hit] * r[:, None]).astype(np.float32)
-        return PointCloud(pts, self.ring[hit], self.step[hit], self.spec.elevations(),
+        pts = (self.directions.take(hit, axis=0) * r[:, None]).astype(np.float32)
+        return PointCloud(pts, self.ring.take(hit), self.step.take(hit), self.spec.elevations(),
                           self.spec.azimuth_steps, float(height), float(self.spec.max_range))

@@ -97,21 +97,21 @@ def _slab(o: float, d: float, a: float, b: float, lo: float, hi: float) -> tuple
 
 
 @numba.njit(cache=True)
-def _footprint_crossed(ox: float, oy: float, ux: float, uy: float, box: np.ndarray, limit: float) -> bool:
-    """Whether the horizontal ray ``(ox, oy) + h (ux, uy)``, ``0 <= h <= limit``, crosses a box's footprint
-    (a vertical column, ``ux = uy = 0``: whether it stands on it)."""
-    lo, hi = _slab(ox, ux, box[0], box[3], 0.0, limit)
-    lo, hi = _slab(oy, uy, box[1], box[4], lo, hi)
+def _footprint_crossed(ox: float, oy: float, ux: float, uy: float, boxes: np.ndarray, k: int, limit: float) -> bool:
+    """Whether the horizontal ray ``(ox, oy) + h (ux, uy)``, ``0 <= h <= limit``, crosses the footprint of box
+    ``k`` (a vertical column, ``ux = uy = 0``: whether it stands on it)."""
+    lo, hi = _slab(ox, ux, boxes[k, 0], boxes[k, 3], 0.0, limit)
+    lo, hi = _slab(oy, uy, boxes[k, 1], boxes[k, 4], lo, hi)
     return lo <= hi
 
 
 @numba.njit(cache=True)
-def box_range(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float, box: np.ndarray) -> float:
-    """Slab test: ray parameter of the first face of the box ``(x0, y0, z0, x1, y1, z1)`` the ray
-    ``o + t d`` meets at ``t >= 0`` (its way out if it starts inside); ``inf`` for a miss."""
-    lo, hi = _slab(ox, dx, box[0], box[3], -np.inf, np.inf)
-    lo, hi = _slab(oy, dy, box[1], box[4], lo, hi)
-    lo, hi = _slab(oz, dz, box[2], box[5], lo, hi)
+def box_range(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float, boxes: np.ndarray, k: int) -> float:
+    """Slab test: ray parameter of the first face of box ``k`` (a row ``x0, y0, z0, x1, y1, z1`` of ``boxes``)
+    the ray ``o + t d`` meets at ``t >= 0`` (its way out if it starts inside); ``inf`` for a miss."""
+    lo, hi = _slab(ox, dx, boxes[k, 0], boxes[k, 3], -np.inf, np.inf)
+    lo, hi = _slab(oy, dy, boxes[k, 1], boxes[k, 4], lo, hi)
+    lo, hi = _slab(oz, dz, boxes[k, 2], boxes[k, 5], lo, hi)
     if lo > hi or hi < 0:
         return np.inf
     return lo if lo >= 0 else hi
@@ -129,6 +129,17 @@ def plane_range(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float
         return np.inf
     x, y = ox + t * dx, oy + t * dy
     return t if slab[0] <= x <= slab[2] and slab[1] <= y <= slab[3] else np.inf
+
+
+@numba.njit(cache=True)
+def inside_world(origins: np.ndarray, slab: np.ndarray, wall_height: float) -> bool:
+    """Whether every origin ``(N, 3)`` lies over the slab ``(x0, y0, x1, y1)``, above the floor and below the
+    wall tops."""
+    for i in range(origins.shape[0]):
+        x, y, z = origins[i, 0], origins[i, 1], origins[i, 2]
+        if not (slab[0] <= x <= slab[2] and slab[1] <= y <= slab[3] and 0.0 < z < wall_height):
+            return False
+    return True
 
 
 @numba.njit(cache=True)
@@ -152,7 +163,7 @@ def _column_casts(occ, clear, s, origins, directions, columns, n_columns, length
         if c > 0:
             wall[j] = wall_range(occ, clear, ox / s, oy / s, ux, uy, length / s) * s
         for k in range(boxes.shape[0]):
-            if _footprint_crossed(ox, oy, ux, uy, boxes[k], length):
+            if _footprint_crossed(ox, oy, ux, uy, boxes, k, length):
                 crossed[j, count[j]] = k
                 count[j] += 1
     return wall, crossed, count
@@ -179,7 +190,7 @@ def frame_ranges(occ, clear, s, origins, directions, columns, n_columns, length,
             if 0.0 <= oz + t * dz <= wall_height:
                 best = min(best, t)
         for m in range(count[j]):
-            best = min(best, box_range(ox, oy, oz, dx, dy, dz, boxes[crossed[j, m]]))
+            best = min(best, box_range(ox, oy, oz, dx, dy, dz, boxes, crossed[j, m]))
         out[i] = best if best < length else np.inf
     return out
 
@@ -208,10 +219,7 @@ class WallsCaster:
         ``columns`` (N,) groups rays of one origin and one azimuth (a LiDAR's rings), cast horizontally once;
         without it every ray is its own column."""
         origins = np.ascontiguousarray(origins, float)
-        z = origins[:, 2]
-        inside = (origins[:, 0] >= self.slab[0]) & (origins[:, 0] <= self.slab[2]) & \
-                 (origins[:, 1] >= self.slab[1]) & (origins[:, 1] <= self.slab[3])
-        if not ((z > 0) & (z < self.wall_height) & inside).all():
+        if not inside_world(origins, self.slab, self.wall_height):
             raise FpreproError(f"the walls LiDAR backend casts from inside the world (0 < z < {self.wall_height:g} m, "
                                "on the floor slab); use the embree backend for rays from elsewhere")
         columns = np.arange(origins.shape[0]) if columns is None else np.asarray(columns, np.int64)

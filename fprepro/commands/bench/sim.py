@@ -2,11 +2,13 @@
 
 On one scene (hm3d_1 by default), in one run, medians in milliseconds:
 
-- ``lidar_ms``: one 28,800-ray VLP-16 frame on the default backend (``[lidar] backend``, Embree), and its
-  peer ``lidar_reference_ms``: pybullet's ``rayTestBatch`` on the same triangles from the same ``--poses``
-  free poses, alternated frame by frame; ``lidar_speedup`` is their ratio, ``lidar_rays_over_1mm`` the rays
-  of ``lidar_rays_compared`` whose ranges differ by more than 1 mm (or hit on one backend only): rays that
-  graze a triangle's edge, where Bullet's edge tolerance counts a hit just outside it;
+- ``lidar_ms``: one 28,800-ray VLP-16 frame on the default backend (``[lidar] backend``, walls), and its
+  peers ``lidar_reference_ms``: pybullet's ``rayTestBatch`` on the world's triangles, and ``lidar_embree_ms``:
+  Embree on them, from the same ``--poses`` free poses, the order turning frame by frame; ``lidar_speedup``
+  is reference over default (``lidar_speedup_embree``: Embree over default), ``lidar_rays_over_1mm``
+  (``_embree``) the rays of ``lidar_rays_compared`` whose ranges differ between the default and pybullet
+  (Embree) by more than 1 mm or hit on one only: rays that graze a triangle's edge, where Bullet's edge
+  tolerance counts a hit just outside it (Embree's float32 rays and vertices: within a micrometre of one);
 - ``record_fps``: frames per second of a recording (the scripted driver on the scene's localization route,
   no robot side, not cached: world, route planning, then per frame LiDAR, outer boundary, raw slice, the
   robot's move), ``--record-frames`` long;
@@ -15,10 +17,12 @@ On one scene (hm3d_1 by default), in one run, medians in milliseconds:
   on the scene's first navigation route: the simulator's frame and move plus the whole robot side
   (perception, ``H``'s update, weighted A* when it replans, MPPI); ``realtime_factor`` is the LiDAR period
   over it; ``nav_step_estimated_ms`` is the same step with the robot's own localization (III-C) as pose
-  source, ``localization_ms`` the localizer's part of it.
+  source (``realtime_factor_estimated`` the LiDAR period over it), ``localization_ms`` the localizer's part;
+- ``perception_ms``: the robot-side perception step (III-B, ``Perception.step``) on the simulator's frames of
+  the robot turning on the spot at the scene's start, ``--frames`` of them.
 
-Targets (issue "simulated experience ten times cheaper"): ``lidar_speedup`` >= 10, ``record_realtime_factor``
->= 20, ``nav_step_ms`` <= 20 (``realtime_factor`` >= 5).
+Targets (issue 30): ``lidar_speedup`` >= 25, ``realtime_factor`` >= 10, ``realtime_factor_estimated`` >= 6,
+``record_realtime_factor`` >= 30.
 """
 from __future__ import annotations
 
@@ -32,8 +36,8 @@ from fprepro.geometry import pose_pixels_to_meters
 from fprepro.memory import keep_freed_memory
 from fprepro.sim.config import load_environment
 
-TARGETS = {"lidar_speedup": (">=", 10.0), "record_realtime_factor": (">=", 20.0), "nav_step_ms": ("<=", 20.0),
-           "realtime_factor": (">=", 5.0)}
+TARGETS = {"lidar_speedup": (">=", 25.0), "record_realtime_factor": (">=", 30.0), "realtime_factor": (">=", 10.0),
+           "realtime_factor_estimated": (">=", 6.0)}
 
 
 def add_arguments(parser) -> None:
@@ -53,28 +57,32 @@ def per_ray(cloud, spec) -> np.ndarray:
 
 
 def lidar_frames(scene: str, poses: int) -> dict:
-    """Both backends from the same seeded free poses, alternated: medians (ms) and the rays that differ."""
+    """Every backend from the same seeded free poses, the order turning frame by frame: medians (ms) and the
+    rays where the default differs from pybullet and from Embree."""
     # pybullet: loaded only when this benchmark runs
+    from fprepro.sim.lidar import BACKENDS
     from fprepro.sim.simulation import sample_free_poses, scene_simulation
-    t = {"embree": [], "pybullet": []}
-    compared = differ = 0
+    t = {b: [] for b in BACKENDS}
+    compared, differ = 0, {b: 0 for b in BACKENDS}
     with scene_simulation(scene) as sim:
         w, lidar, h = sim.world, sim.lidar, sim.env.robot.sensor_height
         default = sim.env.lidar.backend
-        order = (default, "pybullet" if default == "embree" else "embree")
         for k, p in enumerate(sample_free_poses(w, sim.env.robot.radius, poses, np.random.default_rng(0))):
             pose = pose_pixels_to_meters(p, w.meters_per_pixel)
             clouds = {}
-            for backend in order if k % 2 else order[::-1]:
+            for backend in BACKENDS[k % len(BACKENDS):] + BACKENDS[:k % len(BACKENDS)]:
                 t0 = time.perf_counter()
                 clouds[backend] = lidar.scan(w, pose, h, noise=False, backend=backend)
                 t[backend].append((time.perf_counter() - t0) * 1000)
-            ra, rb = (per_ray(clouds[b], lidar.spec) for b in ("embree", "pybullet"))
-            same = (np.isnan(ra) & np.isnan(rb)) | (np.abs(ra - rb) <= 1e-3)
-            compared, differ = compared + ra.size, differ + int((~same).sum())
+            ra = per_ray(clouds[default], lidar.spec)
+            for b in BACKENDS:
+                rb = per_ray(clouds[b], lidar.spec)
+                differ[b] += int((~((np.isnan(ra) & np.isnan(rb)) | (np.abs(ra - rb) <= 1e-3))).sum())
+            compared += ra.size
     med = {k: float(np.median(v[1:])) for k, v in t.items()}
     return {"backend": default, "lidar_ms": med[default], "lidar_reference_ms": med["pybullet"],
-            "lidar_embree_ms": med["embree"], "lidar_rays_compared": compared, "lidar_rays_over_1mm": differ}
+            "lidar_embree_ms": med["embree"], "lidar_rays_compared": compared, "lidar_rays_over_1mm": differ["pybullet"],
+            "lidar_rays_over_1mm_embree": differ["embree"]}
 
 
 def record_fps(scene: str, frames: int) -> float:
@@ -98,6 +106,22 @@ def nav_steps(scene: str, frames: int, pose: str) -> tuple[float, int]:
     return float(np.median(steps)), int(steps.size)
 
 
+def perception_ms(scene: str, frames: int) -> float:
+    """Median robot-side perception step (ms) on the simulator's frames, the robot turning on the spot."""
+    from fprepro.perception.pipeline import Perception  # (pybullet: as above)
+    from fprepro.sim.simulation import scene_simulation
+    env, times = load_environment(), []
+    with scene_simulation(scene, env=env) as sim:
+        perception = Perception.from_environment(env)
+        for _ in range(frames + 5):
+            sim.command(0.0, 0.5)
+            obs = sim.observe()
+            t0 = time.perf_counter()
+            perception.step(obs)
+            times.append((time.perf_counter() - t0) * 1000)
+    return float(np.median(times[5:]))
+
+
 def run(args) -> dict:
     import torch  # only when this benchmark runs
     if args.frames < 20 or args.poses < 2 or args.record_frames < 20:
@@ -110,12 +134,15 @@ def run(args) -> dict:
     keep_freed_memory()
     out = {"scene": args.scene, "frames": args.frames, "record_frames": args.record_frames, "poses": args.poses,
            **lidar_frames(args.scene, args.poses)}
-    out["lidar_speedup"] = out["lidar_reference_ms"] / out["lidar_embree_ms"]
+    out["lidar_speedup"] = out["lidar_reference_ms"] / out["lidar_ms"]
+    out["lidar_speedup_embree"] = out["lidar_embree_ms"] / out["lidar_ms"]
+    out["perception_ms"] = perception_ms(args.scene, args.frames)
     out["record_fps"] = record_fps(args.scene, args.record_frames)
     out["record_realtime_factor"] = out["record_fps"] / env.lidar.rate_hz
     out["nav_step_ms"], out["nav_steps"] = nav_steps(args.scene, args.frames, "truth")
     out["realtime_factor"] = 1000.0 / env.lidar.rate_hz / out["nav_step_ms"]
     out["nav_step_estimated_ms"], _ = nav_steps(args.scene, args.frames, "estimated")
+    out["realtime_factor_estimated"] = 1000.0 / env.lidar.rate_hz / out["nav_step_estimated_ms"]
     out["localization_ms"] = out["nav_step_estimated_ms"] - out["nav_step_ms"]
     out = {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
     for key, (op, target) in TARGETS.items():
