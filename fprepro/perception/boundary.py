@@ -50,6 +50,9 @@ steps the range varies about linearly, so the median is the range at the beam's 
 ``far_window >= 3 sigma`` above the wall's median keeps its returns; ``sim.config`` checks it against
 the sensor's noise.  Low furniture is still seen over: the rings that pass it hit the wall, and the
 wall's returns are the far cluster.
+
+The far-median's two passes run as one compiled kernel (:func:`fprepro.perception.kernels.far_median_ranges`,
+``kernel="numba"``, bit-identical); :func:`far_cluster_median` here is its numpy reference (``"numpy"``).
 """
 from __future__ import annotations
 
@@ -58,6 +61,7 @@ from functools import lru_cache
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.perception import kernels
 from fprepro.scan import DEFAULT_BEAMS, Scan
 from fprepro.sensors import PerceptionSpec, PointCloud
 
@@ -125,41 +129,53 @@ def far_cluster_median(values: np.ndarray, groups: np.ndarray, n: int, window: f
     return out
 
 
-def _far_median_ranges(cloud: PointCloud, keep: np.ndarray, r: np.ndarray, beams: int,
-                       window: float) -> tuple[np.ndarray, np.ndarray]:
+def xy_ranges(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """The XY distance (float64) of each kept return."""
+    return np.hypot(points[keep, 0].astype(np.float64), points[keep, 1].astype(np.float64))
+
+
+def _far_median_ranges(cloud: PointCloud, keep: np.ndarray, beams: int,
+                       window: float, kernel: str) -> tuple[np.ndarray, np.ndarray]:
     """Per beam: the far-cluster median over its azimuth steps' far-cluster medians, and whether it has one."""
     steps = int(cloud.azimuth_steps)
-    per_step = far_cluster_median(r, cloud.azimuth[keep], steps, window)
-    seen = np.flatnonzero(np.isfinite(per_step))
-    per_beam = far_cluster_median(per_step[seen], azimuth_bins(steps, int(beams))[seen], beams, window)
+    bins = azimuth_bins(steps, int(beams))
+    if kernel == "numba":
+        per_beam = kernels.far_median_ranges(cloud.points, keep, cloud.azimuth, bins, steps, int(beams), float(window))
+    else:
+        per_step = far_cluster_median(xy_ranges(cloud.points, keep), cloud.azimuth[keep], steps, window)
+        seen = np.flatnonzero(np.isfinite(per_step))
+        per_beam = far_cluster_median(per_step[seen], bins[seen], beams, window)
     hit = np.isfinite(per_beam)
     return np.where(hit, per_beam, 0.0), hit
 
 
 def outer_boundary(cloud: PointCloud, beams: int = DEFAULT_BEAMS, min_height: float = 0.15, max_height: float = 2.2,
-                   estimator: str = "far-median", far_window: float = PerceptionSpec.boundary_far_window) -> Scan:
+                   estimator: str = "far-median", far_window: float = PerceptionSpec.boundary_far_window,
+                   kernel: str = PerceptionSpec.kernel) -> Scan:
     """The outer boundary per angle bin, ground and ceiling returns left out: ``estimator="max"`` the
-    paper's largest XY distance, ``"far-median"`` the kit's far-cluster median (module docstring)."""
+    paper's largest XY distance, ``"far-median"`` the kit's far-cluster median (module docstring), by the
+    compiled ``kernel`` (``"numba"``) or the numpy reference (``"numpy"``)."""
     if estimator not in BOUNDARY_ESTIMATORS:
         raise FpreproError(f"unknown outer-boundary estimator {estimator!r}; use one of "
                            f"{', '.join(BOUNDARY_ESTIMATORS)}")
+    if kernel not in kernels.KERNELS:
+        raise FpreproError(f"unknown perception kernel {kernel!r}; use one of {', '.join(kernels.KERNELS)}")
     p = cloud.points
     z = p[:, 2] + cloud.sensor_height
     keep = (z >= min_height) & (z <= max_height)
-    r = np.hypot(p[keep, 0].astype(np.float64), p[keep, 1].astype(np.float64))
     if estimator == "far-median":
-        ranges, hit = _far_median_ranges(cloud, keep, r, beams, far_window)
+        ranges, hit = _far_median_ranges(cloud, keep, beams, far_window, kernel)
         return _scan(ranges, hit, cloud.max_range)
     b = cloud_bins(cloud, keep, beams)
     ranges = np.zeros(beams)
-    np.maximum.at(ranges, b, r)
+    np.maximum.at(ranges, b, xy_ranges(p, keep))
     return _scan(ranges, np.bincount(b, minlength=beams) > 0, cloud.max_range)
 
 
 def outer_boundary_of(cloud: PointCloud, spec: PerceptionSpec) -> Scan:
-    """:func:`outer_boundary` with the robot's ``[perception]`` settings (beams, heights, estimator)."""
+    """:func:`outer_boundary` with the robot's ``[perception]`` settings (beams, heights, estimator, kernel)."""
     return outer_boundary(cloud, spec.beams, spec.boundary_min_height, spec.boundary_max_height,
-                          spec.boundary_estimator, spec.boundary_far_window)
+                          spec.boundary_estimator, spec.boundary_far_window, spec.kernel)
 
 
 def raw_slice(cloud: PointCloud, beams: int = DEFAULT_BEAMS, max_elevation_deg: float = 1.5) -> Scan:

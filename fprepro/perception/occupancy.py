@@ -19,7 +19,10 @@ As in OctoMap's discretised insertion, each frame updates each cell at most
 once (a cell both hit and passed counts as hit), and rays are cast from the
 sensor to the centres of the distinct end cells; rays are sampled every
 ``ray_step`` cells, all rays of a frame at once (no Python loop over rays).
-Returns outside the map mark free space up to the map border.
+Returns outside the map mark free space up to the map border.  The carving, the
+update and the flattening run as compiled kernels (:mod:`fprepro.perception.kernels`,
+``robot.toml [perception] kernel = "numba"``, bit-identical); the numpy code here is
+their reference (``kernel = "numpy"``).
 
 Fading (kit, beyond the paper): with ``occupied_decay`` > 0 every occupied cell loses that much log-odds
 per frame, down to 0 (unknown), before the frame is integrated; a cell the LiDAR keeps hitting stays
@@ -46,6 +49,7 @@ import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D
+from fprepro.perception import kernels
 from fprepro.sensors import PerceptionSpec, PointCloud
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
@@ -88,7 +92,7 @@ class EgocentricMap:
     log_odds: np.ndarray = field(init=False)
     origin_index: np.ndarray = field(init=False)     # (ix0, iy0): odometry cell of grid cell (0, 0)
     frames: int = 0
-    _mark: np.ndarray = field(init=False, repr=False)      # one flag per cell, reused by every frame
+    _mark: np.ndarray = field(init=False, repr=False)      # one flag per cell (0 between frames), reused
     _spare: np.ndarray = field(init=False, repr=False)     # the grid's second buffer, for shifts
 
     def __post_init__(self):
@@ -96,13 +100,21 @@ class EgocentricMap:
         nz = int(round(self.spec.size_z / self.spec.cell))
         if n < 4 or nz < 1 or n % 2:
             raise FpreproError(f"egocentric map of {n}x{n}x{nz} cells; size_xy / cell must be an even number >= 4")
+        if self.spec.kernel not in kernels.KERNELS:
+            raise FpreproError(f"unknown perception kernel {self.spec.kernel!r}; use one of {', '.join(kernels.KERNELS)} "
+                               "(robot.toml [perception] kernel)")
         if not self.occupied_decay >= 0:
             raise FpreproError(f"occupied_decay must be >= 0 log-odds per frame, got {self.occupied_decay!r} "
                                "(robot.toml [perception])")
         self.log_odds = np.zeros((n, n, nz), np.float32)
         self._spare = np.zeros_like(self.log_odds)
-        self._mark = np.zeros(self.log_odds.size, bool)
+        self._mark = np.zeros(self.log_odds.size, np.uint8)
         self.origin_index = np.array([-n // 2, -n // 2])
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the numba kernels run (``spec.kernel``), not the numpy reference."""
+        return self.spec.kernel == "numba"
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -128,15 +140,25 @@ class EgocentricMap:
     def update(self, cloud: PointCloud, odom: Pose2D) -> None:
         """Integrate one frame taken at odometry pose ``odom`` (recentres first)."""
         self.recentre(np.array([odom.x, odom.y]))
-        if self.occupied_decay > 0:
-            self.log_odds -= np.clip(self.log_odds, 0.0, np.float32(self.occupied_decay))
+        decay = np.float32(self.occupied_decay)
+        if decay > 0 and self.compiled:
+            kernels.decay_occupied(self.log_odds.reshape(-1), decay)
+        elif decay > 0:
+            self.log_odds -= np.clip(self.log_odds, 0.0, decay)
         sensor = np.array([odom.x, odom.y, cloud.sensor_height])
-        hit_cells, free_cells = self.frame_cells(sensor, to_odom(cloud, odom))
-        flat = self.log_odds.reshape(-1)
-        lo, hi = self.spec.log_odds_min, self.spec.log_odds_max
-        flat[free_cells] = np.clip(flat[free_cells] + np.float32(self.spec.log_odds_miss), lo, hi)
-        flat[hit_cells] = np.clip(flat[hit_cells] + np.float32(self.spec.log_odds_hit), lo, hi)  # repeats: once
+        self.integrate(*self.frame_cells(sensor, to_odom(cloud, odom)))
         self.frames += 1
+
+    def integrate(self, hit_cells: np.ndarray, free_cells: np.ndarray) -> None:
+        """The inverse sensor model on the cells a frame hit and passed (flat indices, disjoint)."""
+        flat = self.log_odds.reshape(-1)
+        s = self.spec
+        hit, miss, lo, hi = (np.float32(v) for v in (s.log_odds_hit, s.log_odds_miss, s.log_odds_min, s.log_odds_max))
+        if self.compiled:
+            kernels.integrate(flat, hit_cells, free_cells, hit, miss, lo, hi)
+            return
+        flat[free_cells] = np.clip(flat[free_cells] + miss, lo, hi)
+        flat[hit_cells] = np.clip(flat[hit_cells] + hit, lo, hi)    # repeats: once
 
     def to_grid(self, pts: np.ndarray) -> np.ndarray:
         """Odometry-frame points (z above the floor) in continuous grid units (cells from cell (0, 0, 0))."""
@@ -150,24 +172,33 @@ class EgocentricMap:
         return (i[:, 0] * ny + i[:, 1]) * nz + i[:, 2]
 
     def frame_cells(self, sensor: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Flat indices of the cells a frame hits and of those its rays pass (each once, hits excluded).
+        """Flat indices of the cells a frame hits and of those its rays pass (the passed ones each once,
+        hits excluded; the numpy reference lists a hit cell once per return, sorts the passed ones).
 
         ``sensor`` (3,) and ``pts`` (N, 3) in the odometry frame, z above the floor.
         """
         shape = np.array(self.shape, float)
-        gs, gp = self.to_grid(sensor[None, :])[0], self.to_grid(pts)
+        gs = self.to_grid(sensor[None, :])[0]
+        if not inside_box(gs[None, :], np.zeros(3), shape)[0]:
+            raise FpreproError(f"sensor at {sensor} m is outside the egocentric map (robot.toml [perception] size_z "
+                               "must exceed the sensor's height)")
+        if self.compiled:
+            lo = np.array([*self.origin, 0.0])
+            return kernels.frame_cells(gs, np.ascontiguousarray(pts, np.float64), lo, float(self.spec.cell),
+                                       np.array(self.shape, np.int64), np.float32(self.spec.ray_step), self._mark)
+        gp = self.to_grid(pts)
         inside = inside_box(gp, np.zeros(3), shape)
         hit = self.flat_index(gp[inside])
         end = clip_to_box(gs, gp, np.full(3, 1e-6), shape - 1e-6)
-        mark = self._mark                                   # all False between frames
-        mark[self.flat_index(end)] = True                   # distinct end cells
+        mark = self._mark                                   # all 0 between frames
+        mark[self.flat_index(end)] = 1                      # distinct end cells
         targets = np.flatnonzero(mark)
         centres = np.stack(np.unravel_index(targets, self.shape), axis=1) + 0.5
-        mark[targets] = False
-        mark[self.ray_samples(gs, centres)] = True
-        mark[hit] = False
+        mark[targets] = 0
+        mark[self.ray_samples(gs, centres)] = 1
+        mark[hit] = 0
         free = np.flatnonzero(mark)
-        mark[free] = False
+        mark[free] = 0
         return hit, free
 
     def ray_samples(self, gs: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -196,13 +227,16 @@ class EgocentricMap:
         c = self.spec.cell
         k0 = max(int(np.floor(self.band[0] / c)), 0)
         k1 = min(int(np.ceil(self.band[1] / c)), self.shape[2])
+        occupied_t, free_t = np.float32(self.spec.occupied_threshold), np.float32(self.spec.free_threshold)
+        o = (float(self.origin[0]), float(self.origin[1]))
+        if self.compiled:
+            return FlatMap(kernels.flatten_band(self.log_odds, k0, k1, occupied_t, free_t, OCCUPIED, FREE), o, float(c))
         hi = self.log_odds[:, :, k0:k1].max(axis=2, initial=-np.inf)
         lo = self.log_odds[:, :, k0:k1].min(axis=2, initial=np.inf)
-        occ = hi > self.spec.occupied_threshold
-        free = ~occ & (lo < self.spec.free_threshold)
+        occ = hi > occupied_t
+        free = ~occ & (lo < free_t)
         state = (OCCUPIED * occ + FREE * free).astype(np.uint8).T
-        o = self.origin
-        return FlatMap(np.ascontiguousarray(state), (float(o[0]), float(o[1])), float(c))
+        return FlatMap(np.ascontiguousarray(state), o, float(c))
 
 
 def to_odom(cloud: PointCloud, odom: Pose2D) -> np.ndarray:

@@ -25,6 +25,7 @@ from fprepro.geometry import Pose2D, check_scale
 from fprepro.paths import ENVIRONMENT, REPO
 from fprepro.navigation.mppi import MppiConfig
 from fprepro.perception.boundary import BOUNDARY_ESTIMATORS
+from fprepro.perception.kernels import KERNELS
 from fprepro.sensors import LIDAR_BACKENDS, LidarSpec, NavigationSpec, PerceptionSpec, RobotSpec
 
 
@@ -276,6 +277,8 @@ def check_environment(env: Environment) -> None:
     if l.backend not in LIDAR_BACKENDS:
         raise FpreproError(f"robot.toml [lidar] backend = {l.backend!r}; use one of {', '.join(LIDAR_BACKENDS)}")
     check_boundary(env.perception, l)
+    if env.perception.kernel not in KERNELS:
+        raise FpreproError(f"robot.toml [perception] kernel = {env.perception.kernel!r}; use one of {', '.join(KERNELS)}")
     if not env.perception.occupied_decay >= 0:
         raise FpreproError(f"robot.toml [perception] occupied_decay = {env.perception.occupied_decay}; use 0 (off) or "
                            "a positive number of log-odds per frame")
