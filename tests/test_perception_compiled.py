@@ -10,7 +10,7 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D
 from fprepro.perception import kernels
-from fprepro.perception.boundary import far_cluster_median, outer_boundary_of
+from fprepro.perception.boundary import far_cluster_median, outer_boundary_of, raw_slice
 from fprepro.perception.occupancy import EgocentricMap, clip_to_box, to_odom
 from fprepro.perception.pipeline import Perception
 from fprepro.sim.config import load_environment
@@ -97,11 +97,13 @@ def test_compiled_ray_samples_equal_the_numpy_ones_sample_by_sample(frames):
         assert compiled.size > 100_000 and np.array_equal(compiled, reference)
 
 
-def test_compiled_outer_boundary_equals_the_numpy_one(frames):
+def test_compiled_outer_boundary_and_raw_slice_equal_the_numpy_ones(frames):
     spec = load_environment().perception
     for cloud in frames:
         a = outer_boundary_of(cloud, replace(spec, kernel="numba"))
         b = outer_boundary_of(cloud, replace(spec, kernel="numpy"))
+        assert np.array_equal(a.ranges, b.ranges) and np.array_equal(a.hit, b.hit) and a.hit.sum() > 300
+        a, b = (raw_slice(cloud, spec.beams, spec.slice_max_elevation_deg, k) for k in ("numba", "numpy"))
         assert np.array_equal(a.ranges, b.ranges) and np.array_equal(a.hit, b.hit) and a.hit.sum() > 300
 
 

@@ -51,8 +51,8 @@ steps the range varies about linearly, so the median is the range at the beam's 
 the sensor's noise.  Low furniture is still seen over: the rings that pass it hit the wall, and the
 wall's returns are the far cluster.
 
-The far-median's two passes run as one compiled kernel (:func:`fprepro.perception.kernels.far_median_ranges`,
-``kernel="numba"``, bit-identical); :func:`far_cluster_median` here is its numpy reference (``"numpy"``).
+The far-median's two passes and the raw slice run as compiled kernels (:mod:`fprepro.perception.kernels`,
+``kernel="numba"``, bit-identical); the numpy code here is their reference (``"numpy"``).
 """
 from __future__ import annotations
 
@@ -178,10 +178,16 @@ def outer_boundary_of(cloud: PointCloud, spec: PerceptionSpec) -> Scan:
                           spec.boundary_estimator, spec.boundary_far_window, spec.kernel)
 
 
-def raw_slice(cloud: PointCloud, beams: int = DEFAULT_BEAMS, max_elevation_deg: float = 1.5) -> Scan:
-    """The horizontal slice at sensor height: nearest return per bin of the near-horizontal rings."""
-    rings = np.flatnonzero(np.abs(cloud.elevations) <= np.deg2rad(max_elevation_deg) + 1e-9)
-    keep = np.isin(cloud.ring, rings)
+def raw_slice(cloud: PointCloud, beams: int = DEFAULT_BEAMS, max_elevation_deg: float = 1.5,
+              kernel: str = PerceptionSpec.kernel) -> Scan:
+    """The horizontal slice at sensor height: nearest return per bin of the near-horizontal rings (by the
+    compiled ``kernel``, ``"numba"``, or the numpy reference, ``"numpy"``)."""
+    horizontal = np.abs(cloud.elevations) <= np.deg2rad(max_elevation_deg) + 1e-9
+    if kernel == "numba":
+        r = kernels.nearest_per_beam(cloud.points, cloud.ring, horizontal, cloud.azimuth,
+                                     azimuth_bins(int(cloud.azimuth_steps), int(beams)), int(beams))
+        return _scan(r, np.isfinite(r), cloud.max_range)
+    keep = np.isin(cloud.ring, np.flatnonzero(horizontal))
     x, y = cloud.points[keep, 0].astype(np.float64), cloud.points[keep, 1].astype(np.float64)
     b = cloud_bins(cloud, keep, beams)
     r = np.full(beams, np.inf)

@@ -15,7 +15,8 @@ float32/float64 arithmetic in the same order, so the results are bit-identical
   maximum and minimum per column in one pass;
 - :func:`far_median_ranges` -- the kit's outer boundary (:mod:`fprepro.perception.boundary`), its two
   far-cluster medians (:func:`far_cluster_median`) by a counting sort into groups and an insertion sort
-  of each group's far cluster only, instead of a lexsort of all values.
+  of each group's far cluster only, instead of a lexsort of all values; :func:`nearest_per_beam` the raw
+  slice (:func:`fprepro.perception.boundary.raw_slice`) without the masks and ``np.minimum.at``.
 
 ``cache=True``: compiled once per machine into ``__pycache__`` (numba's cache), loaded afterwards.
 """
@@ -228,3 +229,15 @@ def far_median_ranges(points, keep, azimuth, step_beam, steps, beams, window):
             g[m] = step_beam[s]
             m += 1
     return far_cluster_median(r[:m], g[:m], beams, window)
+
+
+@numba.njit(cache=True)
+def nearest_per_beam(points, ring, horizontal, azimuth, step_beam, beams):
+    """``(beams,)`` the nearest XY distance per beam of the returns of the rings flagged ``horizontal``
+    (inf: none), :func:`fprepro.perception.boundary.raw_slice`; ``step_beam`` the beam of each azimuth step."""
+    r = np.full(beams, np.inf)
+    for i in range(points.shape[0]):
+        if 0 <= ring[i] < horizontal.size and horizontal[ring[i]]:
+            b = step_beam[azimuth[i]]
+            r[b] = min(r[b], np.hypot(np.float64(points[i, 0]), np.float64(points[i, 1])))
+    return r

@@ -66,7 +66,7 @@ class Perception:
         """Outer boundary and raw slice of one frame (sensor frame, metres)."""
         s = self.spec
         return (outer_boundary_of(cloud, s),
-                raw_slice(cloud, s.beams, s.slice_max_elevation_deg))
+                raw_slice(cloud, s.beams, s.slice_max_elevation_deg, s.kernel))
 
     def matched(self, cloud: PointCloud, increment: OdometryIncrement) -> Pose2D:
         """The pose the odometry ``increment`` predicts, or with ``scan_matching`` (noisy odometry only) the
