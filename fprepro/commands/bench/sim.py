@@ -18,8 +18,10 @@ On one scene (hm3d_1 by default), in one run, medians in milliseconds:
   (perception, ``H``'s update, weighted A* when it replans, MPPI); ``realtime_factor`` is the LiDAR period
   over it; ``nav_step_estimated_ms`` is the same step with the robot's own localization (III-C) as pose
   source (``realtime_factor_estimated`` the LiDAR period over it), ``localization_ms`` the localizer's part;
-- ``perception_ms``: the robot-side perception step (III-B, ``Perception.step``) on the simulator's frames of
-  the robot turning on the spot at the scene's start, ``--frames`` of them.
+- ``perception_ms``: the robot-side perception step (III-B, ``Perception.step``, the waypoint subgraph every
+  ``WAYPOINT_EVERY``-th frame as in the closed loop) on ``--frames`` simulator frames of the scripted driver on
+  the scene's localization route, by the numba kernels; ``perception_reference_ms`` the same frames by the
+  numpy reference (``[perception] kernel = "numpy"``), the two alternated frame by frame.
 
 Targets (issue 30): ``lidar_speedup`` >= 25, ``realtime_factor`` >= 10, ``realtime_factor_estimated`` >= 6,
 ``record_realtime_factor`` >= 30.
@@ -106,20 +108,30 @@ def nav_steps(scene: str, frames: int, pose: str) -> tuple[float, int]:
     return float(np.median(steps)), int(steps.size)
 
 
-def perception_ms(scene: str, frames: int) -> float:
-    """Median robot-side perception step (ms) on the simulator's frames, the robot turning on the spot."""
-    from fprepro.perception.pipeline import Perception  # (pybullet: as above)
+def perception_ms(scene: str, frames: int) -> dict:
+    """Median robot-side perception step (ms) on the driver's frames along the scene's route, by the numba
+    kernels and by the numpy reference (each frame through both, the order turning)."""
+    from fprepro.eval.navigation import WAYPOINT_EVERY  # (pybullet: as above)
+    from fprepro.eval.recording import route_follower
+    from fprepro.perception.pipeline import Perception
     from fprepro.sim.simulation import scene_simulation
-    env, times = load_environment(), []
+    env = load_environment()
+    kernels = {"perception_ms": "numba", "perception_reference_ms": "numpy"}
+    times = {key: [] for key in kernels}
     with scene_simulation(scene, env=env) as sim:
-        perception = Perception.from_environment(env)
-        for _ in range(frames + 5):
-            sim.command(0.0, 0.5)
+        perception = {key: Perception(replace(env.perception, kernel=k), env.robot) for key, k in kernels.items()}
+        follower, blocked = route_follower(sim, env.scene(scene).route, env.robot.radius), False
+        for k in range(frames + 5):
+            v, w, done = follower.command(sim.robot.pose)
+            if done:
+                break
+            blocked = sim.command(0.0 if blocked else v, w).collided
             obs = sim.observe()
-            t0 = time.perf_counter()
-            perception.step(obs)
-            times.append((time.perf_counter() - t0) * 1000)
-    return float(np.median(times[5:]))
+            for key in list(kernels)[::1 if k % 2 else -1]:
+                t0 = time.perf_counter()
+                perception[key].step(obs, waypoints=k % WAYPOINT_EVERY == 0)
+                times[key].append((time.perf_counter() - t0) * 1000)
+    return {key: float(np.median(t[5:])) for key, t in times.items()}
 
 
 def run(args) -> dict:
@@ -136,7 +148,7 @@ def run(args) -> dict:
            **lidar_frames(args.scene, args.poses)}
     out["lidar_speedup"] = out["lidar_reference_ms"] / out["lidar_ms"]
     out["lidar_speedup_embree"] = out["lidar_embree_ms"] / out["lidar_ms"]
-    out["perception_ms"] = perception_ms(args.scene, args.frames)
+    out.update(perception_ms(args.scene, args.frames))
     out["record_fps"] = record_fps(args.scene, args.record_frames)
     out["record_realtime_factor"] = out["record_fps"] / env.lidar.rate_hz
     out["nav_step_ms"], out["nav_steps"] = nav_steps(args.scene, args.frames, "truth")
