@@ -12,6 +12,7 @@ import hashlib
 import inspect
 import json
 import os
+import re
 from pathlib import Path
 from types import ModuleType
 
@@ -36,6 +37,18 @@ def cache_dir(*parts: str) -> Path:
     p = Path(base).joinpath(*parts)
     p.mkdir(parents=True, exist_ok=True)
     return p
+
+
+def versioned_name(version: str, rest: str) -> str:
+    """A cache entry's file name, led by the version of the code that made it (:func:`kit_version` or a
+    :func:`code_version`), so that :func:`fprepro.eval.cache.prune_cache` tells another version's entries."""
+    return f"{version}-{rest}"
+
+
+def name_version(name: str) -> str | None:
+    """The version that leads a cache entry's file name (:func:`versioned_name`); None for any other name."""
+    m = re.fullmatch(r"([0-9a-f]{16})-.+", name)
+    return m.group(1) if m else None
 
 
 def config_hash(config: dict) -> str:

@@ -37,7 +37,7 @@ from fprepro.floorplan.sources import RAW, open_floorplan
 from fprepro.geometry import FloorplanToWorld, Pose2D
 from fprepro.perception import boundary as boundary_module
 from fprepro.perception.boundary import outer_boundary_of, raw_slice
-from fprepro.paths import REPO, cache_dir, code_version, config_hash, file_sha256
+from fprepro.paths import REPO, cache_dir, code_version, config_hash, file_sha256, versioned_name
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
 from fprepro.sim import driver, lidar, robot, simulation, world
@@ -155,13 +155,17 @@ def _source_digest(source: str) -> str | None:
     return file_sha256(path) if path.is_file() else None
 
 
+def recording_version() -> str:
+    """The version of the code that records a route (:func:`fprepro.paths.code_version`): in every
+    recording's key, and leading its file name (:func:`fprepro.eval.cache.prune_cache` removes other versions')."""
+    return code_version(*RECORDING_SOURCES, record_route, route_start, route_follower, drive_path, kidnap_pose)
+
+
 def recording_key(spec: RouteSpec, env: Environment) -> str:
     return config_hash({"kind": "recording-v1", "spec": asdict(spec), "file": _source_digest(spec.source),
                         "robot": asdict(env.robot),
                         "lidar": asdict(env.lidar), "odometry": asdict(env.odometry),
-                        "perception": asdict(env.perception),
-                        "code": code_version(*RECORDING_SOURCES, record_route, route_start, route_follower, drive_path,
-                                             kidnap_pose)})
+                        "perception": asdict(env.perception), "code": recording_version()})
 
 
 def route_start(places_px) -> Pose2D:
@@ -189,9 +193,12 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
     """Drive ``spec`` once (or load it from the cache) and return both streams."""
     env = env or load_environment()
     key = recording_key(spec, env)
-    path = cache_dir("recordings") / f"{spec.name.replace('/', '_')}-{key}.npz"
-    if cache and path.exists():
-        return _load(path, spec, key)
+    path = cache_dir("recordings") / versioned_name(recording_version(), f"{spec.name.replace('/', '_')}-{key}.npz")
+    if cache:
+        try:
+            return _load(path, spec, key)
+        except FileNotFoundError:        # not recorded yet, or pruned since (another version's)
+            pass
     if len(spec.places_px) < 2:
         raise FpreproError(f"{spec.name}: a route needs at least two places")
     if spec.odometry_scale != 1.0:

@@ -30,6 +30,7 @@ import hashlib
 import json
 import os
 import pickle
+import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +48,7 @@ from fprepro.localization.amcl import AmclConfig
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import PreparedFloorplan
 from fprepro.memory import keep_freed_memory
-from fprepro.paths import REPO, cache_dir, config_hash, kit_version, results_dir
+from fprepro.paths import REPO, cache_dir, config_hash, kit_version, results_dir, versioned_name
 from fprepro.sim.config import Environment, load_environment
 from fprepro.timing import cores
 
@@ -207,14 +208,17 @@ class SetupCache:
         return self.setups[key]
 
     def _on_disk(self, kind: str, key: dict, build):
-        """``build()``, kept under ``FPREPRO_CACHE/<kind>/`` by ``key`` and the kit's version when the stages
-        are the kit's own (a swapped stage is never cached: its code is not in the key)."""
+        """``build()``, kept under ``FPREPRO_CACHE/<kind>/`` by ``key``, its name led by the kit's version
+        (:func:`fprepro.paths.versioned_name`; :func:`fprepro.eval.cache.prune_cache` removes other versions'),
+        when the stages are the kit's own (a swapped stage is never cached: its code is not in the key)."""
         if self.signature():
             return build()
-        path = cache_dir(kind) / f"{config_hash({**key, 'kit': kit_version()})}.pkl"
-        if path.exists():
+        path = cache_dir(kind) / versioned_name(kit_version(), f"{config_hash(key)}.pkl")
+        try:
             with open(path, "rb") as f:
                 return pickle.load(f)
+        except FileNotFoundError:        # not built yet, or pruned since (another version's)
+            pass
         value = build()
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
         with open(tmp, "wb") as f:
@@ -298,12 +302,17 @@ def _progress(items, progress):
     return items
 
 
-def _worker_cache() -> SetupCache:
-    """This Dask worker process's :class:`SetupCache` (made on its first task)."""
+def _worker_cache(kit: str) -> SetupCache:
+    """This Dask worker process's :class:`SetupCache` (made on its first task), for a sweep of the worker's
+    own version of the kit only (``kit``: the sweep's): a ``dask worker`` started before an edit, or on a
+    machine with another clone, runs other code."""
     from distributed import get_worker     # only inside a Dask worker
     worker = get_worker()
     if not hasattr(worker, "fprepro_cache"):
-        worker.fprepro_cache = SetupCache()
+        worker.fprepro_cache, worker.fprepro_kit = SetupCache(), kit_version()
+    if worker.fprepro_kit != kit:
+        raise FpreproError(f"Dask worker {worker.address} runs version {worker.fprepro_kit} of the kit, the sweep "
+                           f"{kit}: start every worker from the same clone and commit, and restart them after an edit")
     return worker.fprepro_cache
 
 
@@ -369,16 +378,16 @@ def _setup_key(task: EpisodeTask) -> tuple:
     return task.scene, task.profile, task.seed, KIDNAP_AT_S if task.experiment == "kidnap" else None, task.discrepancy
 
 
-def _worker_prepared(source: str) -> PreparedFloorplan:
+def _worker_prepared(source: str, kit: str) -> PreparedFloorplan:
     """A plan's prepared floorplan (FTG, node embeddings, SIFT features) as a Dask task of its own, built
     once for every seed and kidnapping of its scene."""
-    return _worker_cache().prepared_floorplan(source)
+    return _worker_cache(kit).prepared_floorplan(source)
 
 
-def _worker_setup(key: tuple, prepared: PreparedFloorplan) -> SceneSetup:
+def _worker_setup(key: tuple, prepared: PreparedFloorplan, kit: str) -> SceneSetup:
     """A localization scene's recording and per-frame fits as a Dask task of its own: the episodes that
     replay it depend on it, so the scheduler runs them where it already is."""
-    cache = _worker_cache()
+    cache = _worker_cache(kit)
     cache.prepared.setdefault(_source(key, cache), prepared)
     return cache.setup(*key)            # with its per-frame fits
 
@@ -387,9 +396,9 @@ def _source(key: tuple, cache: SetupCache) -> str:
     return cache.env.scene(key[0]).source
 
 
-def _worker_task(task: EpisodeTask, setup: SceneSetup | None = None):
+def _worker_task(task: EpisodeTask, setup: SceneSetup | None, kit: str):
     """A task on a Dask worker, with that worker process's :class:`SetupCache`."""
-    cache = _worker_cache()
+    cache = _worker_cache(kit)
     if setup is not None:
         cache.setups.setdefault(_setup_key(task), setup)
     return run_task(task, cache)
@@ -434,9 +443,10 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
              keep: dict | None = None, on_done=None) -> list[dict]:
     """Every task as its own Dask task, longest expected first (:func:`longest_first`, as Dask priorities:
     a set-up's priority is that of the tasks that wait for it); rows come back in the tasks' order,
-    whatever order they finish in (``on_done(i, rows)``, optional: called as task ``i`` finishes)."""
+    whatever order they finish in (``on_done(i, rows)``, optional: called as task ``i`` finishes).  The
+    tasks' keys carry a token of this run, so two sweeps on one cluster never share a key (a result)."""
     from distributed import as_completed      # only for a distributed run
-    env = load_environment()
+    env, kit, run = load_environment(), kit_version(), uuid.uuid4().hex[:8]
     order = longest_first(tasks, env)
     rank = {i: len(order) - r for r, i in enumerate(order)}          # higher runs first
     with dask_client(scheduler, workers) as client:
@@ -449,13 +459,14 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
         for key in keys:
             src = env.scene(key[0]).source
             sources[src] = max(sources.get(src, 0), top[key])
-        prepared = {src: client.submit(_worker_prepared, src, key=f"fprepro-prepared-{src}", pure=False,
+        prepared = {src: client.submit(_worker_prepared, src, kit, key=f"fprepro-{run}-prepared-{src}", pure=False,
                                        priority=p) for src, p in sources.items()}
-        setups = {key: client.submit(_worker_setup, key, prepared[env.scene(key[0]).source],
-                                     key=f"fprepro-setup-{'-'.join(map(str, key))}", pure=False, priority=top[key])
+        setups = {key: client.submit(_worker_setup, key, prepared[env.scene(key[0]).source], kit,
+                                     key=f"fprepro-{run}-setup-{'-'.join(map(str, key))}", pure=False,
+                                     priority=top[key])
                   for key in keys}
-        futures = {client.submit(_worker_task, tasks[i], setups.get(_setup_key(tasks[i])),
-                                 key=f"fprepro-{i}-{tasks[i].label()}", pure=False, priority=rank[i]): i
+        futures = {client.submit(_worker_task, tasks[i], setups.get(_setup_key(tasks[i])), kit,
+                                 key=f"fprepro-{run}-{i}-{tasks[i].label()}", pure=False, priority=rank[i]): i
                    for i in order}
         done: dict[int, tuple] = {}
         for fut in _progress(as_completed(futures), progress):

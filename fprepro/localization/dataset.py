@@ -52,7 +52,7 @@ from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.hm3d import load_hm3d
 from fprepro.floorplan.io import Floorplan, clearance
 from fprepro.floorplan.raycast import default_max_range, virtual_ranges
-from fprepro.paths import cache_dir, code_version, config_hash
+from fprepro.paths import cache_dir, code_version, config_hash, versioned_name
 from fprepro.scan import DEFAULT_BEAMS, Scan, beam_angles, normalisation_ranges, roll_beams, scan_images
 
 EVALUATION_SCENES = ("hm3d_1", "hm3d_5", "hm3d_9")
@@ -205,19 +205,26 @@ def dataset_plans(config: DatasetConfig) -> tuple[list[Floorplan], list[Floorpla
     return train, generated_plans(config.val_seeds)
 
 
+def dataset_version() -> str:
+    """The version of the code that generates a dataset (plans, loading, raycasting, scans, this module):
+    in its key, and leading its file name (``fprepro.eval.cache.prune_cache`` removes other versions')."""
+    return code_version(*DATASET_SOURCES, sys.modules[__name__])
+
+
 def dataset_key(config: DatasetConfig) -> str:
-    """Cache key of a dataset: its config and the version of the code that generates it
-    (plans, loading, raycasting, scans, this module), so edited code never reuses stale scans."""
-    return config_hash({"kind": "retrieval-scans-v1", **config.to_dict(),
-                        "code": code_version(*DATASET_SOURCES, sys.modules[__name__])})
+    """Cache key of a dataset: its config and :func:`dataset_version`, so edited code never reuses stale scans."""
+    return config_hash({"kind": "retrieval-scans-v1", **config.to_dict(), "code": dataset_version()})
 
 
 def build_dataset(config: DatasetConfig = DatasetConfig(), cache: bool = True, progress: bool = True) -> ScanDataset:
     """Scans and pair IoUs for every plan of ``config``, cached by :func:`dataset_key`."""
     key = dataset_key(config)
-    path = cache_dir("retrieval") / f"scans-{key}.npz"
-    if cache and path.exists():
-        return _load(path, config, key)
+    path = cache_dir("retrieval") / versioned_name(dataset_version(), f"scans-{key}.npz")
+    if cache:
+        try:
+            return _load(path, config, key)
+        except FileNotFoundError:        # not built yet, or pruned since (another version's)
+            pass
     train, val = dataset_plans(config)
     rng = np.random.default_rng(config.seed)
     out = []
