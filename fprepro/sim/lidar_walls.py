@@ -24,6 +24,10 @@ The nearest of the three is the ray's range.  Everything in float64 on the world
 vertices are the same products ``s * c``), so the ranges agree with Embree's float32 cast to well under a
 millimetre (``tests/test_lidar_walls.py``).  Rays must start above the floor and below the wall tops, on
 the slabs (the sensor in the world).
+
+Measured (``python -m fprepro bench sim``, hm3d_1, 50 poses, one run, 2-core machine): a 28,800-ray frame
+(``Lidar.scan``) 2.1 ms against Embree's 14.3 ms and pybullet's 170 ms; 0 of 1.44 M rays differ from Embree by
+more than 1 mm.
 """
 from __future__ import annotations
 
