@@ -75,3 +75,10 @@ def test_an_entry_pruned_under_a_reader_is_built_again(root):
     for p in (root / "fits").iterdir():
         p.unlink()
     assert setup._on_disk("fits", {"kind": "gone"}, lambda: "again") == "again"
+
+
+def test_the_reports_say_what_was_pruned_and_what_is_left(root):
+    _write(root / "prepared" / versioned_name(OTHER, "aa.pkl"), 2_500_000)
+    _write(root / "prepared" / versioned_name(kit_version(), "aa.pkl"), 1_200_000)
+    assert cache.prune_report() == f"cache {root}: 1 file(s) of other versions pruned, 2.5 MB freed"
+    assert cache.size_report() == f"cache {root}: 1.2 MB"

@@ -90,3 +90,14 @@ def cache_size(root: Path | str | None = None) -> int:
             except FileNotFoundError:              # removed while walking
                 continue
     return total
+
+
+def prune_report(root: Path | str | None = None) -> str:
+    """:func:`prune_cache`, said in one line (the reproduce command prints it at its start)."""
+    removed, freed = prune_cache(root)
+    return f"cache {root or cache_dir()}: {removed} file(s) of other versions pruned, {freed / 1e6:.1f} MB freed"
+
+
+def size_report(root: Path | str | None = None) -> str:
+    """:func:`cache_size`, said in one line (the reproduce command prints it at its end)."""
+    return f"cache {root or cache_dir()}: {cache_size(root) / 1e6:.1f} MB"
