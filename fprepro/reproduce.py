@@ -11,6 +11,9 @@ first (the last run's time of each); a notebook starts only when the notebooks i
 profile's budget per notebook (:data:`NOTEBOOK_BUDGET_S`), and at the end the run's CPU use: user + sys
 time of this process and all it started, over wall time x cores.
 
+The cache (``FPREPRO_CACHE``) stays bounded: entries made by other versions of the code are pruned at the
+start (:func:`fprepro.eval.cache.prune_cache`) and its size is printed at the end.
+
 Resumable: a notebook executed before from the same notebook file, profile and version of the kit
 (:func:`fprepro.paths.kit_version`: the package's source, ``environment/``, ``data/``) is skipped;
 ``results/notebooks/stamps.json`` holds what each executed copy was made from.  ``--force`` reruns all.
@@ -125,6 +128,8 @@ def run_reproduce(args) -> int:
     out = results_dir("notebooks")
     os.environ["FPREPRO_PROFILE"] = args.profile
     os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (console.headless)
+    from fprepro.eval.cache import prune_report, size_report   # recording and dataset code: only for this command
+    print(prune_report(), flush=True)       # the cache stays bounded: entries of other versions go
     timings, stamps, kit = {}, read_stamps(out), kit_version()
     start, cpu0 = time.perf_counter(), cpu_seconds()
     todo = []
@@ -145,6 +150,7 @@ def run_reproduce(args) -> int:
     print(f"{len(timings)} notebook(s) executed, {len(books) - len(timings)} skipped as done before, in "
           f"{wall / 60:.1f} min on {jobs} at once; CPU use {100 * share:.0f} % of {cores()} cores; figures in "
           f"{results_dir('figures')}; the page: {index}")
+    print(size_report())
     return 0
 
 

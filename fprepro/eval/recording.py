@@ -32,15 +32,15 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.raycast import virtual_ranges
 from fprepro.floorplan.io import Floorplan
-from fprepro.floorplan import cleanup
+from fprepro.floorplan import cleanup, io as floorplan_io, raycast
 from fprepro.floorplan.sources import RAW, open_floorplan
 from fprepro.geometry import FloorplanToWorld, Pose2D
-from fprepro.perception import boundary as boundary_module
+from fprepro.perception import boundary as boundary_module, kernels as perception_kernels
 from fprepro.perception.boundary import outer_boundary_of, raw_slice
 from fprepro.paths import REPO, cache_dir, code_version, config_hash, file_sha256, versioned_name
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
-from fprepro.sim import driver, lidar, robot, simulation, world
+from fprepro.sim import driver, lidar, lidar_walls, robot, simulation, world
 from fprepro.sim.config import EXACT, AsBuiltSpec, ClutterSpec, Environment, load_environment
 from fprepro.sim.driver import PathFollower, route
 from fprepro.sim.simulation import make_simulation
@@ -50,7 +50,10 @@ DRIVER_LOOKAHEAD_M = 0.35      # the scripted driver's pure-pursuit lookahead (c
 KIDNAP_MIN_M = 4.0             # a kidnapping moves the robot at least this far (straight line)
 BUILDING_SCALE_EVERY = 10     # Recording.building_scale: every 10th frame's true pose (1 s apart)
 BUILDING_SCALE_BEAMS = 120
-RECORDING_SOURCES = (boundary_module, driver, lidar, robot, simulation, world, cleanup)
+# the code a recording is made with (its cache key): the simulator, the LiDAR's backends and the raster cast they
+# share, the robot-side boundary and raw slice recorded with each frame and their kernels, the plan's loading
+RECORDING_SOURCES = (boundary_module, perception_kernels, driver, lidar, lidar_walls, raycast, robot, simulation,
+                     world, cleanup, floorplan_io)
 
 
 @dataclass(frozen=True)
