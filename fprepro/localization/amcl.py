@@ -7,7 +7,8 @@ them with an adaptive count, and the published pose is the weighted mean of
 the heaviest particle cluster.  This module follows nav2_amcl
 (``amcl_node.cpp``, ``differential_motion_model.cpp``,
 ``likelihood_field_model.cpp``, ``pf/pf.c``, ``pf/pf_kdtree.c``) step by step,
-vectorised over particles and beams.
+vectorised over particles and beams; its two hottest loops, the likelihood field and
+the KLD stop, also compiled (``AmclConfig.kernel``, :mod:`fprepro.localization.kernels`).
 
 References: S. Thrun, W. Burgard, D. Fox, *Probabilistic Robotics* (MIT Press,
 2005): Table 5.6 ``sample_motion_model_odometry``, Table 6.3
@@ -39,6 +40,8 @@ Parameters (:class:`AmclConfig`), nav2's names and defaults::
     pf_err, pf_z                   0.05, 0.99     the KLD bound's error and quantile
     initial_std                    0.5 m, 0.5 m, pi/12  nav2's init_cov_ (0.5^2, 0.5^2, (pi/12)^2)
     map_obstacles                  "surface"      the kit's: how the floorplan becomes the map (LikelihoodField)
+    kernel                         "numba"        the kit's: the likelihood field and the KLD stop compiled
+                                                  (fprepro.localization.kernels), or "numpy" (the reference)
 
 KLD bins are nav2's hard-coded 0.5 m x 0.5 m x 10 deg (:data:`KLD_BIN`).
 
@@ -85,6 +88,7 @@ from scipy.sparse.csgraph import connected_components
 
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D, wrap_angle
+from fprepro.localization import kernels
 from fprepro.scan import Scan
 
 KLD_BIN = (0.5, 0.5, float(np.deg2rad(10.0)))   # pf_kdtree.c: size[] = 0.5 m, 0.5 m, 10 deg
@@ -118,6 +122,7 @@ class AmclConfig:
     pf_z: float = 0.99
     initial_std: tuple[float, float, float] = (0.5, 0.5, float(np.pi / 12.0))
     map_obstacles: str = "surface"         # how the floorplan becomes the occupancy map (LikelihoodField)
+    kernel: str = "numba"                  # likelihood field and KLD stop: compiled, or "numpy" (the reference)
 
     def __post_init__(self):
         if not (1 <= int(self.min_particles) <= int(self.max_particles)):
@@ -142,6 +147,8 @@ class AmclConfig:
                 raise FpreproError(f"AMCL parameter {name} must be a positive number, got {v!r}")
         if len(self.initial_std) != 3 or any(not np.isfinite(v) or v < 0 for v in self.initial_std):
             raise FpreproError(f"AMCL initial_std must be three non-negative numbers, got {self.initial_std!r}")
+        if self.kernel not in kernels.KERNELS:
+            raise FpreproError(f"AMCL kernel must be one of {kernels.KERNELS}, got {self.kernel!r}")
 
     @property
     def alphas(self) -> tuple[float, float, float, float]:
@@ -199,6 +206,17 @@ class LikelihoodField:
         else:
             d = ndimage.distance_transform_edt(~occupied) * self.resolution
         self.distance = np.minimum(d, self.max_dist)
+        self._pz_cubed: dict = {}
+
+    def pz_cubed(self, config: "AmclConfig", range_max: float) -> tuple[np.ndarray, float]:
+        """``pz^3`` of every cell and of an end point off the map (``d = max_dist``), ``pz`` the beam factor
+        of :func:`likelihood_field_weights` (numpy's arithmetic, computed once per parameters and range)."""
+        key = (config.z_hit, config.sigma_hit, config.z_rand, range_max)
+        if key not in self._pz_cubed:
+            d = np.append(self.distance.ravel(), self.max_dist)
+            pz3 = (config.z_hit * np.exp(-d * d / (2.0 * config.sigma_hit ** 2)) + config.z_rand / range_max) ** 3
+            self._pz_cubed[key] = (pz3[:-1].reshape(self.shape), float(pz3[-1]))
+        return self._pz_cubed[key]
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -291,7 +309,8 @@ def likelihood_field_weights(particles: np.ndarray, scan: Scan, field: Likelihoo
 
     ``pz = z_hit exp(-d^2 / (2 sigma_hit^2)) + z_rand / range_max`` with ``d`` the likelihood field at
     the beam's end point.  Beams without a return, at or beyond ``range_max``, NaN or non-positive
-    are skipped (they add nothing).
+    are skipped (they add nothing).  ``config.kernel`` ``"numba"``: one end point at a time
+    (:func:`fprepro.localization.kernels.likelihood_field_weights`); ``"numpy"``: all at once, the reference.
     """
     _check_metres(scan)
     p = np.asarray(particles, dtype=float)
@@ -300,6 +319,10 @@ def likelihood_field_weights(particles: np.ndarray, scan: Scan, field: Likelihoo
     r, a, hit = scan.ranges[idx], scan.angles[idx], scan.hit[idx]
     ok = hit & np.isfinite(r) & (r > 0) & (r < range_max)
     r, a = r[ok], a[ok]
+    if config.kernel == "numba":
+        pz3, off = field.pz_cubed(config, range_max)
+        return kernels.likelihood_field_weights(np.ascontiguousarray(p), np.asarray(r, np.float64),
+                                                np.asarray(a, np.float64), pz3, off, field.resolution)
     heading = p[:, 2:3] + a[None, :]
     ends = np.stack([p[:, 0:1] + r * np.cos(heading), p[:, 1:2] + r * np.sin(heading)], axis=-1)
     d = field.lookup(ends)
@@ -350,9 +373,12 @@ def kld_count(keys: np.ndarray, config: AmclConfig) -> int:
     """How many of the drawn samples (bins ``keys``, in draw order) nav2's KLD loop keeps.
 
     nav2 inserts samples one by one and stops as soon as ``count > limit(occupied bins)``; here the
-    occupied-bin count after each sample is a cumulative sum over first occurrences.
+    occupied-bin count after each sample is a cumulative sum over first occurrences (``config.kernel``
+    ``"numba"``: nav2's loop itself, :func:`fprepro.localization.kernels.kld_count`; the same count).
     """
     code = _encoder(keys)(keys[:, 0], keys[:, 1], keys[:, 2])
+    if config.kernel == "numba":
+        return int(kernels.kld_count(code, kld_sample_limit(np.arange(1, code.size + 1), config)))
     _, first = np.unique(code, return_index=True)
     new = np.zeros(code.size, bool)
     new[first] = True

@@ -57,6 +57,12 @@ Three extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :met
 
 Everything is vectorised over particles; there is no global state and every
 random draw uses the ``numpy.random.Generator`` passed in.
+
+Kernels (``FilterConfig.kernel``): ``"numba"`` (default) runs the per-particle work -- the mixture over
+particles x hypotheses, the supported-fit test, the weights' normalisation, the resampling, the motion
+model's move and the estimate -- as compiled loops (:mod:`fprepro.localization.kernels`); ``"numpy"`` runs
+the vectorised numpy code of this module, the tested reference.  Both take the same random draws from the
+same generator in the same order; their results agree to a few units in the last place.
 """
 from __future__ import annotations
 
@@ -68,6 +74,7 @@ import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.geometry import Pose2D, step_turn, wrap_angle, wrap_residual
+from fprepro.localization import kernels
 from fprepro.stages import PoseHypothesis, SensorModel
 
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -108,6 +115,12 @@ def _pose_rows(hypotheses: Sequence[PoseHypothesis]) -> np.ndarray:
     return np.array([h.pose.as_array() for h in hypotheses], dtype=float).reshape(-1, 3)
 
 
+def _check_kernel(kernel: str) -> str:
+    if kernel not in kernels.KERNELS:
+        raise FpreproError(f"kernel must be one of {kernels.KERNELS}, got {kernel!r}")
+    return kernel
+
+
 # ---------------------------------------------------------------------------- sensor model (III-C.3)
 
 def squared_mahalanobis(x: np.ndarray, mu: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -122,12 +135,14 @@ def squared_mahalanobis(x: np.ndarray, mu: np.ndarray, sigma: np.ndarray) -> np.
     return (qx + qy) + qt
 
 
-def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndarray,
+                        kernel: str = "numba") -> np.ndarray:
     """``log p(x)`` of the paper's equal-weight ``K``-Gaussian mixture at each particle.
 
     ``particles`` ``(N, 3)`` and ``means`` ``(K, 3)`` are ``(x, y, theta)`` in pixels and radians;
     ``sigma`` ``(3,)`` (or ``(K, 3)``, one per component) are the standard deviations, so
-    ``Sigma_k = diag(sigma^2)``.  Returns ``(N,)``, normalising constants included.
+    ``Sigma_k = diag(sigma^2)``.  Returns ``(N,)``, normalising constants included.  ``kernel``:
+    ``"numba"`` (:func:`fprepro.localization.kernels.mixture_log_density`) or ``"numpy"`` (the reference).
     """
     x = np.asarray(particles, dtype=float).reshape(-1, 3)
     mu = np.asarray(means, dtype=float).reshape(-1, 3)
@@ -136,6 +151,8 @@ def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndar
     s = np.broadcast_to(np.asarray(sigma, dtype=float), mu.shape)
     if not np.all(np.isfinite(s)) or np.any(s <= 0):
         raise FpreproError(f"mixture standard deviations must be positive, got {np.asarray(sigma).tolist()}")
+    if _check_kernel(kernel) == "numba":
+        return kernels.mixture_log_density(np.ascontiguousarray(x), np.ascontiguousarray(mu), np.ascontiguousarray(s))
     maha = squared_mahalanobis(x, mu, s)                                   # (N, K)
     log_norm = -0.5 * (3 * LOG_2PI + np.sum(np.log(s ** 2), axis=-1))     # (K,) = -1/2 log((2pi)^3 det)
     return logsumexp(log_norm[None, :] - 0.5 * maha, axis=1) - np.log(len(mu))
@@ -190,16 +207,17 @@ class GaussianMixtureSensorModel:
         return self.log_likelihoods(particles, hypotheses, pixels_per_meter)[0]
 
     def log_likelihoods(self, particles: np.ndarray, hypotheses: Sequence[PoseHypothesis],
-                        pixels_per_meter: float | None) -> tuple[np.ndarray, np.ndarray]:
+                        pixels_per_meter: float | None, kernel: str = "numba") -> tuple[np.ndarray, np.ndarray]:
         """:meth:`log_likelihood` and the plain mixture's log density it is floored from (the same
-        array without an outlier floor), so the filter's lost test need not compute the mixture again."""
+        array without an outlier floor), so the filter's lost test need not compute the mixture again.
+        ``kernel``: :func:`mixture_log_density`'s."""
         n = len(np.asarray(particles).reshape(-1, 3))
         if not hypotheses:
             return np.zeros(n), np.zeros(n)
         if pixels_per_meter is None:
             pixels_per_meter = float(np.median([h.pixels_per_meter for h in hypotheses]))
         sigma = self.sigma(pixels_per_meter)
-        log_p = mixture_log_density(particles, _pose_rows(hypotheses), sigma)
+        log_p = mixture_log_density(particles, _pose_rows(hypotheses), sigma, kernel)
         c = self.config.outlier_sigmas
         if c is None:
             return log_p, log_p
@@ -321,6 +339,8 @@ class FilterConfig:
     ``injection`` (0.1), ``lost_likelihood``, ``lost_updates`` (4), ``agree_sigmas``, ``reset_travel_m``
     (0.5 m): sensor resetting,
     the labelled extension of the module docstring; ``injection=0`` (:meth:`paper`) is the paper.
+
+    ``kernel``: ``"numba"`` (compiled per-particle loops) or ``"numpy"`` (the reference); module docstring.
     """
 
     particles: int = 1000
@@ -340,6 +360,7 @@ class FilterConfig:
     scale_from_supported: bool = True   # the scale estimate takes only fits the cloud supports
     scale_bootstrap: int = 10           # scale values before the scale gate applies
     scale_gate: float | None = 0.10     # then fits whose scale is this far (relative) from the estimate are ignored
+    kernel: str = "numba"               # the per-particle loops: compiled ("numba") or the numpy reference
 
     def __post_init__(self):
         if int(self.particles) < 1:
@@ -361,6 +382,7 @@ class FilterConfig:
             _positive("FilterConfig.scale_gate", self.scale_gate)
         if int(self.scale_bootstrap) < 1:
             raise FpreproError(f"FilterConfig.scale_bootstrap must be at least 1, got {self.scale_bootstrap!r}")
+        _check_kernel(self.kernel)
 
     @classmethod
     def paper(cls, **kw) -> "FilterConfig":
@@ -489,20 +511,26 @@ class ParticleFilter:
         sd_t = np.sqrt(c.alpha3 * trans ** 2 + c.alpha4 * (r1n ** 2 + r2n ** 2))
         sd_r2 = np.sqrt(c.alpha1 * r2n ** 2 + c.alpha2 * trans ** 2)
         e = self.rng.normal(size=(n, 3))
-        r1 = rot1 + sd_r1 * e[:, 0]
-        t = trans + sd_t * e[:, 1]
-        r2 = rot2 + sd_r2 * e[:, 2]
         p = self.particles
         if pixels_per_meter is None:
+            r1, r2 = rot1 + sd_r1 * e[:, 0], rot2 + sd_r2 * e[:, 2]
             p[:, :2] += self.rng.normal(size=(n, 2)) * (trans * c.prior_pixels_per_meter)
             p[:, 2] = wrap_angle(p[:, 2] + r1 + r2)
             self._agreeing = None
             return
-        ppm = _positive("pixels_per_meter", pixels_per_meter) * np.ones(n)
+        ppm = _positive("pixels_per_meter", pixels_per_meter)
         rel = _positive("scale_rel_std", scale_rel_std, allow_zero=True)
-        if rel > 0:
-            ppm = ppm * np.exp(rel * self.rng.normal(size=n))
-        _move(p, r1, t * ppm, r2)
+        jitter = self.rng.normal(size=n) if rel > 0 else np.zeros(0)
+        if c.kernel == "numba":
+            kernels.move_particles(p, e, rot1, trans, rot2, float(sd_r1), float(sd_t), float(sd_r2), ppm, rel, jitter)
+        else:
+            r1 = rot1 + sd_r1 * e[:, 0]
+            t = trans + sd_t * e[:, 1]
+            r2 = rot2 + sd_r2 * e[:, 2]
+            ppm_i = ppm * np.ones(n)
+            if rel > 0:
+                ppm_i = ppm_i * np.exp(rel * jitter)
+            _move(p, r1, t * ppm_i, r2)
         if self._agreeing is not None:                  # the lost update's hypotheses ride along, noise-free
             _move(self._agreeing, rot1, trans * pixels_per_meter, rot2)
             self._streak_m += trans
@@ -517,10 +545,11 @@ class ParticleFilter:
         """Whether the cloud is far from every hypothesis: the plain mixture (no outlier floor), averaged
         over the weighted particles, relative to its peak, below ``lost_likelihood``.  ``plain``: that
         mixture's log density at the particles, if already computed (with this ``ppm``'s spread)."""
-        mu, sigma = _pose_rows(hypotheses), self._spread(ppm)
-        log_lik = mixture_log_density(self.particles, mu, sigma) if plain is None else plain
-        peak = np.max(mixture_log_density(mu, mu, sigma))
-        mean_ratio = logsumexp(self.log_weights + log_lik) - peak
+        mu, sigma, kernel = _pose_rows(hypotheses), self._spread(ppm), self.config.kernel
+        log_lik = mixture_log_density(self.particles, mu, sigma, kernel) if plain is None else plain
+        peak = np.max(mixture_log_density(mu, mu, sigma, kernel))
+        lw = self.log_weights + log_lik
+        mean_ratio = (kernels.logsumexp(lw) if kernel == "numba" else logsumexp(lw)) - peak
         return bool(mean_ratio < np.log(self.config.lost_likelihood))
 
     def _track_lost(self, hypotheses: Sequence[PoseHypothesis], ppm: float, plain: np.ndarray | None = None) -> None:
@@ -564,7 +593,8 @@ class ParticleFilter:
             return
         plain = None              # the kit's own model gives the lost test's plain mixture with the likelihood
         if type(self.sensor_model) is GaussianMixtureSensorModel:
-            log_lik, plain = self.sensor_model.log_likelihoods(self.particles, hypotheses, pixels_per_meter)
+            log_lik, plain = self.sensor_model.log_likelihoods(self.particles, hypotheses, pixels_per_meter,
+                                                               self.config.kernel)
         else:
             log_lik = self.sensor_model.log_likelihood(self.particles, hypotheses, pixels_per_meter)
         log_lik = np.asarray(log_lik, dtype=float)
@@ -574,24 +604,34 @@ class ParticleFilter:
             if self.lost_count >= self.config.lost_updates and self._streak_m >= self.config.reset_travel_m:
                 self._inject(self._agreeing, hypotheses, ppm, log_lik)
                 self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0
-        lw = self.log_weights + log_lik
-        total = logsumexp(lw)
+        if self.config.kernel == "numba":
+            lw, total, ess = kernels.normalise_log_weights(self.log_weights, log_lik)
+        else:
+            lw = self.log_weights + log_lik
+            total = logsumexp(lw)
+            lw = lw - total
         if not np.isfinite(total):            # every particle impossible: keep the prior weights
             return
-        self.log_weights = lw - total
-        if self.ess < self.config.resample_threshold * len(self.particles):
+        self.log_weights = lw
+        if (ess if self.config.kernel == "numba" else self.ess) < self.config.resample_threshold * len(self.particles):
             self.resample()
 
     def resample(self) -> None:
         """Low-variance resampling; weights become uniform."""
         self._check_ready()
-        idx = low_variance_resample(self.weights, self.rng)
+        if self.config.kernel == "numba":
+            idx = kernels.low_variance_indices(self.log_weights, self.rng.uniform(0.0, 1.0 / len(self.log_weights)))
+        else:
+            idx = low_variance_resample(self.weights, self.rng)
         self.particles = self.particles[idx].copy()
         self.log_weights = np.full(len(idx), -np.log(len(idx)))
 
     # -- output
     def estimate(self) -> Pose2D:
         """Weighted mean of x and y, circular mean of theta."""
+        if self.config.kernel == "numba":
+            self._check_ready()
+            return Pose2D(*kernels.weighted_pose(self.log_weights, self.particles))
         w = self.weights
         return Pose2D(float(w @ self.particles[:, 0]), float(w @ self.particles[:, 1]),
                       circular_mean(self.particles[:, 2], w))
@@ -626,6 +666,10 @@ class ParticleFilter:
         if not hypotheses:
             return []
         ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
-        maha = squared_mahalanobis(self.particles, _pose_rows(hypotheses), self._spread(ppm))   # (N, K)
-        rel = logsumexp(self.log_weights[:, None] - 0.5 * maha, axis=0)            # (K,) log mean of exp(-maha/2)
+        mu, sigma = _pose_rows(hypotheses), self._spread(ppm)
+        if self.config.kernel == "numba":
+            rel = kernels.supported_log_mean(self.log_weights, self.particles, mu, np.broadcast_to(sigma, mu.shape).copy())
+        else:
+            maha = squared_mahalanobis(self.particles, mu, sigma)                   # (N, K)
+            rel = logsumexp(self.log_weights[:, None] - 0.5 * maha, axis=0)        # (K,) log mean of exp(-maha/2)
         return [h for h, r in zip(hypotheses, rel) if r >= np.log(self.config.lost_likelihood)]
