@@ -2,10 +2,10 @@
 
 The particle filter's kernels take the same random draws as the numpy path, in the same order, but sum in
 order and use the C library's exp/log (numpy's SIMD ones differ in the last bit): particles, weights and
-estimates agree within RTOL = 1e-9 relative (measured: 1.5e-12 px over a 155-frame closed loop).  AMCL's
+estimates agree within RTOL = 1e-9 relative (measured: poses within 1.5e-12 px over the 155 frames of a
+closed loop's recorded localizer inputs).  AMCL's
 likelihood field and KLD stop are bit for bit the reference.
 """
-import cv2
 import numpy as np
 import pytest
 
@@ -16,10 +16,9 @@ from fprepro.geometry import Pose2D, wrap_angle, wrap_residual
 from fprepro.localization import kernels
 from fprepro.localization.amcl import AmclConfig, LikelihoodField, bin_keys, kld_count, likelihood_field_weights
 from fprepro.localization.encoder import load_encoder
-from fprepro.localization.localizer import LocalizerConfig, ScalelessLocalizer
+from fprepro.localization.localizer import LocalizerConfig
 from fprepro.localization.particle_filter import (FilterConfig, GaussianMixtureSensorModel, ParticleFilter,
                                                   ScaleEstimator, logsumexp, mixture_log_density)
-from fprepro.localization.sift_pose import opencv_threads
 from fprepro.sim.config import load_environment
 
 RTOL = 1e-9          # relative, particle filter (module docstring)
@@ -136,24 +135,9 @@ def test_kld_count_compiled_is_the_reference():
 
 
 def test_amcl_replay_compiled_is_the_reference(setup):
-    eps = {k: replay_amcl(setup.rec, setup.plan, 1.0, seed=2, config=AmclConfig(kernel=k)) for k in ("numba", "numpy")}
+    eps = {k: replay_amcl(setup.rec, setup.plan, 1.0, seed=2, config=AmclConfig(kernel=k))
+           for k in ("numba", "numpy")}
     assert np.array_equal(eps["numba"].estimates_px, eps["numpy"].estimates_px)
-
-
-def test_a_frames_fits_do_not_depend_on_opencvs_threads(setup):
-    loc = ScalelessLocalizer(setup.prepared, load_encoder())
-    before = cv2.getNumThreads()
-    for i in range(0, len(setup.rec.robot), 6):
-        outer = setup.rec.robot.outer_scan(i)
-        retrieved = loc.retrieve(outer)
-        fits = []
-        for n in (1, 2):
-            with opencv_threads(n):
-                assert cv2.getNumThreads() == n
-                fits.append([(h.pose.as_array().tolist(), h.pixels_per_meter, h.iou, h.inliers)
-                             for h in loc.fit(outer, retrieved)])
-        assert fits[0] == fits[1]
-    assert cv2.getNumThreads() == before
 
 
 def test_unknown_kernels_are_refused():

@@ -18,9 +18,9 @@ pose.  :class:`PreparedFloorplan` holds what is computed once per plan (FTG, Tab
 
 Per frame, the observation's SIFT features (step 2) are computed on a worker thread while step 1 embeds
 and ranks it (:meth:`ScalelessLocalizer.retrieve` starts them, when the estimator has ``prefetch``), the
-reference images of recently retrieved nodes are kept (a :class:`FeatureCache`), OpenCV runs on one
-thread during steps 1-2, and the filter's per-particle loops are compiled (``FilterConfig.kernel``): the
-same results, sooner.
+reference images of recently retrieved nodes are kept (a :class:`FeatureCache`): the same results,
+sooner.  The filter's per-particle loops are compiled (``FilterConfig.kernel``,
+:mod:`fprepro.localization.kernels`): the same results to a few units in the last place.
 """
 from __future__ import annotations
 
@@ -35,8 +35,8 @@ from fprepro.geometry import Pose2D
 from fprepro.localization.particle_filter import (FilterConfig, GaussianMixtureSensorModel, ParticleFilter,
                                                   ScaleEstimator, SensorConfig)
 from fprepro.localization.retrieval import REGION_SAMPLES, NodeIndex, add_node_embeddings
-from fprepro.localization.sift_pose import (FRAME_OPENCV_THREADS, FeatureCache, SiftConfig, SiftPoseEstimator,
-                                            add_sift_features, node_candidates, opencv_threads)
+from fprepro.localization.sift_pose import (FeatureCache, SiftConfig, SiftPoseEstimator, add_sift_features,
+                                            node_candidates)
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
 from fprepro.stages import PoseEstimator, PoseHypothesis, SceneEncoder, SensorModel
@@ -147,10 +147,8 @@ class ScalelessLocalizer:
         return self.estimator.estimate(outer, candidates)
 
     def hypotheses(self, outer: Scan) -> list[PoseHypothesis]:
-        """III-C.1 + III-C.2 on one outer boundary: accepted similarity poses of the top-K nodes (OpenCV on
-        one thread meanwhile, :func:`~fprepro.localization.sift_pose.opencv_threads`: the same fits, sooner)."""
-        with opencv_threads(FRAME_OPENCV_THREADS):
-            return self.fit(outer, self.retrieve(outer))
+        """III-C.1 + III-C.2 on one outer boundary: accepted similarity poses of the top-K nodes."""
+        return self.fit(outer, self.retrieve(outer))
 
     def step(self, outer: Scan, increment: OdometryIncrement) -> LocalizationStep:
         """One frame: hypotheses from the outer boundary, then the filter (:meth:`filter_step`)."""

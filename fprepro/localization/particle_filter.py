@@ -613,7 +613,8 @@ class ParticleFilter:
         if not np.isfinite(total):            # every particle impossible: keep the prior weights
             return
         self.log_weights = lw
-        if (ess if self.config.kernel == "numba" else self.ess) < self.config.resample_threshold * len(self.particles):
+        ess = self.ess if self.config.kernel == "numpy" else ess
+        if ess < self.config.resample_threshold * len(self.particles):
             self.resample()
 
     def resample(self) -> None:
@@ -668,7 +669,8 @@ class ParticleFilter:
         ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
         mu, sigma = _pose_rows(hypotheses), self._spread(ppm)
         if self.config.kernel == "numba":
-            rel = kernels.supported_log_mean(self.log_weights, self.particles, mu, np.broadcast_to(sigma, mu.shape).copy())
+            rel = kernels.supported_log_mean(self.log_weights, self.particles, mu,
+                                             np.broadcast_to(sigma, mu.shape).copy())
         else:
             maha = squared_mahalanobis(self.particles, mu, sigma)                   # (N, K)
             rel = logsumexp(self.log_weights[:, None] - 0.5 * maha, axis=0)        # (K,) log mean of exp(-maha/2)

@@ -31,10 +31,7 @@ observation's features; :func:`node_candidates` turns retrieved nodes into
 Cost (the robot's per-frame budget): :meth:`SiftPoseEstimator.prefetch` computes the observation's
 features on a worker thread (OpenCV releases the GIL) while the caller embeds and ranks it, and
 :class:`FeatureCache` keeps the redrawn reference images of recently retrieved nodes; both change only
-when work is done, never its result.  A frame's OpenCV work runs on one OpenCV thread
-(:func:`opencv_threads`, :data:`FRAME_OPENCV_THREADS`): on 128 x 128 images OpenCV's own thread pool costs
-more than it gives, and it would take the core the encoder runs on while the prefetch detects; SIFT,
-the matcher, RANSAC and the warp give the same results on any number of threads.
+when work is done, never its result.
 
 Determinism: OpenCV's RANSAC point-set registrator draws its samples from a
 local generator with a fixed seed, so a fit is reproducible without touching
@@ -44,7 +41,6 @@ from __future__ import annotations
 
 import os
 import threading
-from contextlib import contextmanager
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -63,19 +59,6 @@ from fprepro.stages import Candidate, PoseHypothesis, check_ftg
 
 MIN_IMAGE_SIZE = 32
 BUILD_THREADS = 4                # add_sift_features' detection threads at most (and at most the CPUs)
-FRAME_OPENCV_THREADS = 1         # OpenCV's own threads during one frame's retrieval + SIFT (module docstring)
-
-
-@contextmanager
-def opencv_threads(n: int):
-    """OpenCV's thread count (``cv2.setNumThreads``, process-wide) set to ``n`` inside the block, restored
-    after it; OpenCV's results here do not depend on it."""
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(int(n))
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(before)
 
 
 @dataclass(frozen=True)
