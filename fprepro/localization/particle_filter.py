@@ -579,8 +579,17 @@ class ParticleFilter:
         new[:, 2] = wrap_angle(new[:, 2])
         self.particles[idx] = new
         self.log_weights[idx] = logsumexp(self.log_weights) - np.log(n)   # the mean prior weight
-        log_lik[idx] = self.sensor_model.log_likelihood(new, hypotheses, ppm)
+        log_lik[idx] = self._log_likelihoods(new, hypotheses, ppm)[0]
         self.injected = m
+
+    def _log_likelihoods(self, particles: np.ndarray, hypotheses: Sequence[PoseHypothesis],
+                         pixels_per_meter: float | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """The sensor model's log-likelihoods at ``particles`` and, from the kit's own model (with this
+        filter's kernel), the plain mixture the lost test needs (None from another model)."""
+        if type(self.sensor_model) is GaussianMixtureSensorModel:
+            return self.sensor_model.log_likelihoods(particles, hypotheses, pixels_per_meter, self.config.kernel)
+        log_lik = self.sensor_model.log_likelihood(particles, hypotheses, pixels_per_meter)
+        return np.asarray(log_lik, dtype=float), None
 
     def update(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None) -> None:
         """Weight by the sensor model, normalise, resample if ESS < ``resample_threshold * N``.
@@ -591,13 +600,7 @@ class ParticleFilter:
         self.injected = 0
         if not hypotheses:
             return
-        plain = None              # the kit's own model gives the lost test's plain mixture with the likelihood
-        if type(self.sensor_model) is GaussianMixtureSensorModel:
-            log_lik, plain = self.sensor_model.log_likelihoods(self.particles, hypotheses, pixels_per_meter,
-                                                               self.config.kernel)
-        else:
-            log_lik = self.sensor_model.log_likelihood(self.particles, hypotheses, pixels_per_meter)
-        log_lik = np.asarray(log_lik, dtype=float)
+        log_lik, plain = self._log_likelihoods(self.particles, hypotheses, pixels_per_meter)
         if self.config.injection > 0:
             ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
             self._track_lost(hypotheses, ppm, plain)
