@@ -7,7 +7,9 @@ as the ``profile`` parameter and as ``FPREPRO_PROFILE``.
 
 Every core busy: up to ``--jobs`` notebooks run at once (default: the machine's cores), longest expected
 first (the last run's time of each); a notebook starts only when the notebooks it reads from
-(:data:`READS`) have finished.  One line is printed per notebook as it finishes, with its time beside the
+(:data:`READS`) have finished.  With more than one at once, every kernel runs one BLAS / OpenMP / torch
+thread (:data:`THREAD_VARIABLES`): the notebooks and their Dask workers fill the cores, and a second thread
+per process would only contend.  One line is printed per notebook as it finishes, with its time beside the
 profile's budget per notebook (:data:`NOTEBOOK_BUDGET_S`), and at the end the run's CPU use: user + sys
 time of this process and all it started, over wall time x cores.
 
@@ -37,6 +39,10 @@ from fprepro.timing import cores
 # What a notebook reads that another notebook writes: it starts only after those have finished.
 # 09 reuses Table II (written by 06) and Table III (written by 08) from results/tables instead of recomputing them.
 READS = {"09_reproduce_tables": ("06_particle_filter", "08_navigation")}
+# Without a last run's times (a fresh clone), the order of expected cost: what 09 reads first, then the rest
+COSTLIEST_FIRST = ("06_particle_filter", "08_navigation", "10_swap_a_stage", "09_reproduce_tables",
+                   "11_your_floorplan", "04_contrastive_training", "03_perception")
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 NOTEBOOK_BUDGET_S = {"quick": 90.0, "full": None}     # the most one notebook may take (quick: a first look)
 RUN_BUDGET_MIN = {"quick": 8.0, "full": 90.0}          # the whole run, set-up included (README)
 
@@ -90,8 +96,12 @@ def ready(book: Path, pending: set) -> bool:
 
 
 def schedule_order(books: list, stamps: dict) -> list:
-    """``books`` longest expected first (the last run's seconds; an unknown one first of all), ties by number."""
-    return sorted(books, key=lambda b: (-stamps.get(b.name, {}).get("seconds", float("inf")), b.name))
+    """``books`` longest expected first: by the last run's seconds when every one has them, else in the order
+    of :data:`COSTLIEST_FIRST` (the rest by number)."""
+    if all(b.name in stamps for b in books):
+        return sorted(books, key=lambda b: (-stamps[b.name]["seconds"], b.name))
+    rank = {stem: i for i, stem in enumerate(COSTLIEST_FIRST)}
+    return sorted(books, key=lambda b: (rank.get(b.stem, len(rank)), b.name))
 
 
 def cpu_seconds() -> float:
@@ -126,6 +136,8 @@ def run_reproduce(args) -> int:
     if jobs < 1:
         raise FpreproError(f"--jobs must be at least 1, got {jobs}")
     out = results_dir("notebooks")
+    if jobs > 1:          # the cores are filled by notebooks side by side and their workers: one thread each
+        os.environ.update({name: "1" for name in THREAD_VARIABLES})
     os.environ["FPREPRO_PROFILE"] = args.profile
     os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (console.headless)
     from fprepro.eval.cache import prune_report, size_report   # recording and dataset code: only for this command

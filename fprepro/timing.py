@@ -28,3 +28,10 @@ def cores() -> int:
     """The cores this process may run on (its CPU affinity; every core busy is the default of the sweeps and
     of ``reproduce``)."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def threads_per_process() -> int:
+    """The intra-op threads one process should use: ``OMP_NUM_THREADS`` when set (``reproduce`` with notebooks
+    side by side and the test runner set it to 1), else every core."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    return int(value) if value.isdigit() and int(value) > 0 else cores()
