@@ -214,3 +214,27 @@ def test_edge_polylines_run_between_their_nodes():
         gap = min(np.hypot(*(p[0] - ends[0])) + np.hypot(*(p[-1] - ends[1])),
                   np.hypot(*(p[0] - ends[1])) + np.hypot(*(p[-1] - ends[0])))
         assert gap < 3.0, (u, v, gap)
+
+
+def test_compiled_ray_cast_equals_the_numpy_reference_bit_for_bit():
+    """Virtual scans of every shipped scene's plan and of a generated one (jumps in open rooms, grazing rays
+    along walls, axis-aligned beams, long corridors): the numba kernel and the numpy reference agree exactly."""
+    from fprepro.floorplan.generator import generated_plans
+    from fprepro.floorplan.hm3d import load_hm3d
+    from fprepro.floorplan.io import clearance
+    from fprepro.floorplan.raycast import cast_rays
+    rng = np.random.default_rng(3)
+    for plan in [load_hm3d("hm3d_1"), load_hm3d("hm3d_9"), generated_plans([2000])[0]]:
+        free = plan.free
+        cells = np.argwhere(free)
+        xy = cells[rng.integers(len(cells), size=40)][:, ::-1] + rng.random((40, 2))
+        angles = np.r_[np.linspace(0, 2 * np.pi, 360, endpoint=False), [0.0, np.pi / 2, np.pi, 1.5 * np.pi]]
+        origins = np.repeat(xy, angles.size, axis=0)
+        a = np.tile(angles, len(xy))
+        c = clearance(free)
+        fast = cast_rays(free, origins, a, 400.0, c, kernel="numba")
+        ref = cast_rays(free, origins, a, 400.0, c, kernel="numpy")
+        assert np.array_equal(fast, ref), np.abs(fast - ref).max()
+        assert (fast < 400.0).mean() > 0.9
+    with pytest.raises(FpreproError, match="unknown ray-cast kernel"):
+        cast_rays(free, origins[:1], a[:1], 10.0, kernel="gpu")

@@ -33,7 +33,7 @@ import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.eval.localization import TABLE2_ROWS
-from fprepro.eval.navigation import TABLE3_ROWS, paper_routes
+from fprepro.eval.navigation import TABLE3_ROWS, paper_routes, scene_routes
 from fprepro.sim.config import AsBuiltSpec, Environment
 
 CLUTTER_DENSITIES = (0.0, 0.03, 0.06, 0.10, 0.15)
@@ -89,7 +89,7 @@ def route_places(env: Environment, scene: str) -> tuple[tuple[float, float], ...
     places and the navigation routes' starts and goals, in every profile.  The scene's own furniture
     (Table II and III) is placed around them; the sweep's furniture, seeded anew per world, keeps
     ``KEEP_CLEAR_M`` away from them, so a goal never lies under a piece."""
-    nav = paper_routes(scene)[:max(PROFILE_NAV_ROUTES.values())]
+    nav = paper_routes(scene)[:max(PROFILE_NAV_ROUTES.values())] + scene_routes(scene, "quick", env)
     points = [tuple(p) for p in env.scene(scene).route] + [tuple(p) for r in nav for p in r]
     return tuple((float(x), float(y)) for x, y in dict.fromkeys(points))
 

@@ -42,7 +42,7 @@ PASSAGE_WIDTH_M = 1.05          # the HM3D maps' scale rule (environment/scenes.
 SHEET_SEEDS = (5003, 5004, 5005, 5006, 5007, 5008)     # never training (1000-1029) or validation (2000-2001)
 SCALE_FACTORS = (1.0, 1.25, 0.9, 1.1, 1.0, 1.2)       # x the passage rule's scale, per plan: several true scales
 HM3D_MAPS = ("hm3d_2", "hm3d_3", "hm3d_4", "hm3d_6", "hm3d_7", "hm3d_8")   # not evaluation scenes
-PROFILE_GOALS = {"quick": 2, "full": 4}
+PROFILE_GOALS = {"quick": 1, "full": 4}       # quick: a first look
 PROFILE_FRAMES = {"quick": 250, "full": 1000}
 
 

@@ -319,7 +319,7 @@ def table3_row(label: str) -> Table3Row:
         if row.label == label:
             return row
     raise FpreproError(f"no Table III row {label!r}; its rows: {', '.join(r.label for r in TABLE3_ROWS)}")
-PROFILE_ROUTES = {"quick": 1, "full": 8}     # quick: a first look (its claims are not judged)
+PROFILE_ROUTES = {"quick": 1, "full": 8}     # quick: a first look, the shortest route (scene_routes)
 PROFILE_SCENES = {"quick": ("hm3d_1",), "full": None}      # None: every evaluation scene
 
 
@@ -341,8 +341,9 @@ def paper_routes(scene: str) -> list:
 
 
 def scene_routes(scene: str, profile: str, env: Environment, route_set: str = "paper") -> list:
-    """The first routes (per ``profile``) of ``scene``'s route set: ``paper`` (the default, the paper's
-    draw, :func:`paper_routes`) or ``kit`` (``nav_routes`` in scenes.toml: drivable with room to spare)."""
+    """The routes ``profile`` runs of ``scene``'s route set: ``paper`` (the default, the paper's draw,
+    :func:`paper_routes`) or ``kit`` (``nav_routes`` in scenes.toml: drivable with room to spare).  ``full``:
+    the first eight, chained; ``quick``: the set's shortest route (start to goal, straight), alone."""
     if route_set not in ROUTE_SETS:
         raise FpreproError(f"unknown route set {route_set!r}; use {' or '.join(ROUTE_SETS)}")
     routes = paper_routes(scene) if route_set == "paper" else list(env.scene(scene).nav_routes)
@@ -350,6 +351,8 @@ def scene_routes(scene: str, profile: str, env: Environment, route_set: str = "p
         where = "environment/nav_routes_paper.toml (tools/write_nav_routes.py --paper)" if route_set == "paper" \
             else "nav_routes in scenes.toml"
         raise FpreproError(f"scene {scene} declares no {route_set} navigation routes; add them to {where}")
+    if profile == "quick":          # a first look: the set's shortest route alone (its claims are not judged)
+        return [min(routes, key=lambda r: float(np.hypot(r[1][0] - r[0][0], r[1][1] - r[0][1])))]
     return routes[:PROFILE_ROUTES[profile]]
 
 

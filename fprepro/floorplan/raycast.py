@@ -16,9 +16,16 @@ occupied cell met is the same as plain traversal's.
 
 Ranges are in floorplan pixels: the ray parameter at which the ray enters the
 first occupied cell (the image border counts as a wall).
+
+Two kernels run it (:data:`KERNELS`): ``numba`` (the default), each ray's loop compiled, and ``numpy``, the
+reference above with every live ray advanced per iteration; they do the same float operations per ray, so
+the ranges are equal bit for bit (``tests/test_floorplan.py``).
 """
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from fprepro.errors import FpreproError
@@ -27,6 +34,7 @@ from fprepro.scan import DEFAULT_BEAMS, Scan, beam_angles
 
 JUMP_MIN_CLEARANCE = 3.0
 SAFE_MARGIN = 1.5
+KERNELS = ("numba", "numpy")
 
 
 def _cell_state(ox, oy, dx, dy, t):
@@ -40,12 +48,14 @@ def _cell_state(ox, oy, dx, dy, t):
 
 
 def cast_rays(free: np.ndarray, origins: np.ndarray, angles: np.ndarray, max_range: float,
-              clearance: np.ndarray | None = None) -> np.ndarray:
+              clearance: np.ndarray | None = None, kernel: str = "numba") -> np.ndarray:
     """Ranges (pixels) of rays from ``origins`` (M, 2) at ``angles`` (M,) until the first occupied cell.
 
     ``free`` is the free-space mask; ``clearance`` its :func:`fprepro.floorplan.io.clearance`
     (computed if not given).  Rays with no hit within ``max_range`` return ``max_range``.
     """
+    if kernel not in KERNELS:
+        raise FpreproError(f"unknown ray-cast kernel {kernel!r}; use one of {', '.join(KERNELS)}")
     h, w = free.shape
     if clearance is None:
         clearance = clearance_map(free)
@@ -59,6 +69,8 @@ def cast_rays(free: np.ndarray, origins: np.ndarray, angles: np.ndarray, max_ran
     dx, dy = np.cos(angles), np.sin(angles)
     dx = np.where(np.abs(dx) < 1e-12, 0.0, dx)
     dy = np.where(np.abs(dy) < 1e-12, 0.0, dy)
+    if kernel == "numba":
+        return _cast_compiled(occ_f, dist_f, W, ox, oy, dx, dy, float(max_range))
     out = np.full(ox.shape, float(max_range))
     idx = np.arange(ox.size)
     t = np.zeros(ox.size)
@@ -94,6 +106,54 @@ def cast_rays(free: np.ndarray, origins: np.ndarray, angles: np.ndarray, max_ran
         t[stepy] = tmy[stepy]
         cy[stepy] += sy[stepy]
         tmy[stepy] += tdy[stepy]
+    return out
+
+
+@numba.njit(cache=True)
+def _boundary_t(o: float, c: float, d: float) -> float:
+    """The ray parameter of the next cell boundary along one axis (``inf`` for an axis the ray does not move on)."""
+    if d > 0:
+        return (c + 1 - o) / d
+    if d < 0:
+        return (c - o) / d
+    return np.inf
+
+
+@numba.njit(cache=True)
+def _cast_compiled(occ, dist, W, ox, oy, dx, dy, max_range):
+    """:func:`cast_rays`' loop ray by ray (the padded flat grids, origins in padded pixels)."""
+    out = np.full(ox.shape[0], max_range)
+    for i in range(ox.shape[0]):
+        x0, y0, ux, uy = ox[i], oy[i], dx[i], dy[i]
+        tdx = 1.0 / abs(ux) if ux != 0 else np.inf
+        tdy = 1.0 / abs(uy) if uy != 0 else np.inf
+        sx = 1 if ux > 0 else (-1 if ux < 0 else 0)
+        sy = 1 if uy > 0 else (-1 if uy < 0 else 0)
+        t = 0.0
+        fx, fy = math.floor(x0 + t * ux), math.floor(y0 + t * uy)
+        cx, cy = int(fx), int(fy)
+        tmx, tmy = _boundary_t(x0, fx, ux), _boundary_t(y0, fy, uy)
+        while True:
+            lin = cy * W + cx
+            if occ[lin]:
+                out[i] = min(t, max_range)
+                break
+            if not t < max_range:
+                break
+            d = dist[lin]
+            if d >= JUMP_MIN_CLEARANCE:
+                t += d - SAFE_MARGIN
+                fx, fy = math.floor(x0 + t * ux), math.floor(y0 + t * uy)
+                cx, cy = int(fx), int(fy)
+                tmx, tmy = _boundary_t(x0, fx, ux), _boundary_t(y0, fy, uy)
+            elif tmx <= tmy:
+                t = tmx
+                cx += sx
+                tmx += tdx
+            else:
+                t = tmy
+                cy += sy
+                tmy += tdy
     return out
 
 
