@@ -1,8 +1,8 @@
 """Test order for ``pytest -n 2`` (``bash run.sh test``): the longest tests first, so that the two workers
 finish together (longest processing time first) instead of one waiting on a notebook started last."""
 
-SLOW_FIRST = ("test_notebook_runs[09_", "test_notebook_runs[06_", "test_notebook_runs[08_", "test_notebook_runs[11_",
-              "test_notebook_runs[04_", "test_notebook_runs[10_", "test_run_navigates_the_goals_a_small_plan_offers",
+SLOW_FIRST = ("test_notebook_runs[06_", "test_notebook_runs[10_", "test_notebook_runs[11_",
+              "test_notebook_runs[04_", "test_run_navigates_the_goals_a_small_plan_offers",
               "test_sweep_on_dask_equals_the_serial_run", "test_localize_cli_contract",
               "test_a_real_discrepancy_episode_runs")
 

@@ -11,18 +11,39 @@ from pathlib import Path
 import pytest
 
 from fprepro.console import HEADLESS_ENV
-from fprepro.reproduce import notebook_parameters, notebooks
+from fprepro.reproduce import READS, notebook_parameters, notebooks
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.parametrize("book", notebooks(), ids=lambda p: p.name)
-def test_notebook_runs(book, tmp_path):
+def chains() -> list[list[Path]]:
+    """Every notebook once, a notebook that reads others (``fprepro.reproduce.READS``) after them in one chain,
+    as ``reproduce`` runs them: 09 reuses the Table II and Table III that 06 and 08 computed."""
+    books = {b.stem: b for b in notebooks()}
+    readers = {stem: [books[d] for d in deps if d in books] + [books[stem]] for stem, deps in READS.items()
+               if stem in books}
+    inside = {b.stem for chain in readers.values() for b in chain}
+    return list(readers.values()) + [[b] for stem, b in books.items() if stem not in inside]
+
+
+@pytest.mark.parametrize("chain", chains(), ids=lambda c: "+".join(b.name for b in c))
+def test_notebook_runs(chain, tmp_path):
     import papermill as pm
     os.environ["FPREPRO_PROFILE"] = "quick"
     os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (fprepro.console.headless)
-    pm.execute_notebook(str(book), str(tmp_path / book.name), parameters=notebook_parameters(book, "quick"),
-                        cwd=str(book.parent), progress_bar=False, kernel_name="python3")
+    for book in chain:
+        pm.execute_notebook(str(book), str(tmp_path / book.name), parameters=notebook_parameters(book, "quick"),
+                            cwd=str(book.parent), progress_bar=False, kernel_name="python3")
+
+
+def test_every_notebook_runs_once_and_readers_after_what_they_read():
+    order = [b.stem for chain in chains() for b in chain]
+    assert sorted(order) == sorted(b.stem for b in notebooks())
+    for chain in chains():
+        stems = [b.stem for b in chain]
+        for reader, deps in READS.items():
+            if reader in stems:
+                assert all(stems.index(d) < stems.index(reader) for d in deps), stems
 
 
 def test_notebooks_are_committed_without_outputs():
