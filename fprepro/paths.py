@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import fcntl
 import json
 import os
 import re
+from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
@@ -37,6 +39,19 @@ def cache_dir(*parts: str) -> Path:
     p = Path(base).joinpath(*parts)
     p.mkdir(parents=True, exist_ok=True)
     return p
+
+
+@contextmanager
+def entry_lock(path: Path):
+    """Hold the build of the cache entry ``path``: a process that finds the entry missing takes this lock (an
+    ``fcntl`` lock on ``path.lock``), looks again, and builds only if it is still missing, so processes side by
+    side (notebooks, Dask workers) that need the same entry build it once and the others read it."""
+    with open(path.with_name(path.name + ".lock"), "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def versioned_name(version: str, rest: str) -> str:

@@ -82,3 +82,21 @@ def test_the_reports_say_what_was_pruned_and_what_is_left(root):
     _write(root / "prepared" / versioned_name(kit_version(), "aa.pkl"), 1_200_000)
     assert cache.prune_report() == f"cache {root}: 1 file(s) of other versions pruned, 2.5 MB freed"
     assert cache.size_report() == f"cache {root}: 1.2 MB"
+
+
+def test_processes_side_by_side_build_a_missing_entry_once(tmp_path, monkeypatch):
+    """Two processes that want the same missing entry: the second waits on the first's lock and reads what it
+    wrote (each build appends a line to a log; one line means one build)."""
+    import subprocess
+    import sys
+    monkeypatch.setenv("FPREPRO_CACHE", str(tmp_path / "cache"))
+    log = tmp_path / "builds.log"
+    code = ("import time, sys\n"
+            "from fprepro.eval.sweep import SetupCache\n"
+            "def build():\n"
+            f"    open({str(log)!r}, 'a').write('built\\n'); time.sleep(2.0); return {{'value': 42}}\n"
+            "print(SetupCache()._on_disk('prepared', {'kind': 'lock-test'}, build)['value'])\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=120)[0].strip() for p in procs]
+    assert outs == ["42", "42"] and all(p.returncode == 0 for p in procs)
+    assert log.read_text().splitlines() == ["built"]

@@ -12,6 +12,7 @@ import json
 import time
 
 from fprepro.errors import FpreproError
+from fprepro.timing import cores
 
 
 def add_commands(sub) -> None:
@@ -24,7 +25,8 @@ def add_commands(sub) -> None:
     p.add_argument("--plans", nargs="+", default=None, metavar="NAME",
                    help="only these gallery plans (e.g. architectural_5003 hm3d_4)")
     p.add_argument("--seed", type=int, default=0, metavar="K")
-    p.add_argument("--workers", type=int, default=2, metavar="W", help="LocalCluster worker processes (default 2); "
+    p.add_argument("--workers", type=int, default=cores(), metavar="W", help="LocalCluster worker processes (default: "
+                   f"one per core, {cores()} here); "
                    "1 runs the plans in this process")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing cluster, e.g. tcp://host:8786")
     p.add_argument("--json", action="store_true", help="print the table as one JSON line")

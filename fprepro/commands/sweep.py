@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from fprepro.errors import FpreproError
+from fprepro.timing import cores
 from fprepro.eval.experiment_names import EXPERIMENTS
 
 
@@ -25,7 +26,8 @@ def add_commands(sub) -> None:
     p.add_argument("--seeds", type=int, default=1, metavar="N")
     p.add_argument("--root-seed", dest="root", type=int, default=0, metavar="R")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing cluster, e.g. tcp://host:8786")
-    p.add_argument("--workers", type=int, default=2, metavar="W", help="LocalCluster worker processes (default 2); "
+    p.add_argument("--workers", type=int, default=cores(), metavar="W", help="LocalCluster worker processes (default: "
+                   f"one per core, {cores()} here); "
                    "1 runs the episodes in this process")
     p.add_argument("--design", choices=("quick", "full"), default=None,
                    help="discrepancy only: its worlds and scenes (default: the profile's); "

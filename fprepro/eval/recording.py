@@ -37,7 +37,7 @@ from fprepro.floorplan.sources import RAW, open_floorplan
 from fprepro.geometry import FloorplanToWorld, Pose2D
 from fprepro.perception import boundary as boundary_module, kernels as perception_kernels
 from fprepro.perception.boundary import outer_boundary_of, raw_slice
-from fprepro.paths import REPO, cache_dir, code_version, config_hash, file_sha256, versioned_name
+from fprepro.paths import REPO, cache_dir, code_version, config_hash, entry_lock, file_sha256, versioned_name
 from fprepro.scan import Scan
 from fprepro.sensors import OdometryIncrement
 from fprepro.sim import driver, lidar, lidar_walls, robot, simulation, world
@@ -161,7 +161,7 @@ def _source_digest(source: str) -> str | None:
 def recording_version() -> str:
     """The version of the code that records a route (:func:`fprepro.paths.code_version`): in every
     recording's key, and leading its file name (:func:`fprepro.eval.cache.prune_cache` removes other versions')."""
-    return code_version(*RECORDING_SOURCES, record_route, route_start, route_follower, drive_path, kidnap_pose)
+    return code_version(*RECORDING_SOURCES, record_route, _record, route_start, route_follower, drive_path, kidnap_pose)
 
 
 def recording_key(spec: RouteSpec, env: Environment) -> str:
@@ -197,11 +197,23 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
     env = env or load_environment()
     key = recording_key(spec, env)
     path = cache_dir("recordings") / versioned_name(recording_version(), f"{spec.name.replace('/', '_')}-{key}.npz")
-    if cache:
+    if not cache:
+        return _record(spec, env, key)
+    try:
+        return _load(path, spec, key)
+    except FileNotFoundError:            # not recorded yet, or pruned since (another version's)
+        pass
+    with entry_lock(path):               # one recorder; processes beside it wait and load what it saved
         try:
             return _load(path, spec, key)
-        except FileNotFoundError:        # not recorded yet, or pruned since (another version's)
-            pass
+        except FileNotFoundError:
+            rec = _record(spec, env, key)
+            _save(path, rec)
+            return rec
+
+
+def _record(spec: RouteSpec, env: Environment, key: str) -> Recording:
+    """Drive ``spec`` in its world: both streams (:func:`record_route` without the cache)."""
     if len(spec.places_px) < 2:
         raise FpreproError(f"{spec.name}: a route needs at least two places")
     if spec.odometry_scale != 1.0:
@@ -243,8 +255,6 @@ def record_route(spec: RouteSpec, env: Environment | None = None, cache: bool = 
                                       np.array(rows["slice_hit"]), np.array(rows["odometry"]), max_range,
                                       np.array(rows["outer_max"], np.float32), np.array(rows["outer_max_hit"])),
                     TruthStream(np.array(rows["truth"]), spec.meters_per_pixel, kidnap_frame, frame), key)
-    if cache:
-        _save(path, rec)
     return rec
 
 

@@ -48,7 +48,7 @@ from fprepro.localization.amcl import AmclConfig
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import PreparedFloorplan
 from fprepro.memory import keep_freed_memory
-from fprepro.paths import REPO, cache_dir, config_hash, kit_version, results_dir, versioned_name
+from fprepro.paths import REPO, cache_dir, config_hash, entry_lock, kit_version, results_dir, versioned_name
 from fprepro.sim.config import Environment, load_environment
 from fprepro.timing import cores
 
@@ -214,17 +214,28 @@ class SetupCache:
         if self.signature():
             return build()
         path = cache_dir(kind) / versioned_name(kit_version(), f"{config_hash(key)}.pkl")
-        try:
-            with open(path, "rb") as f:
-                return pickle.load(f)
-        except FileNotFoundError:        # not built yet, or pruned since (another version's)
-            pass
-        value = build()
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as f:
-            pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
-        tmp.replace(path)
+        value = _read_pickle(path)
+        if value is not None:
+            return value
+        with entry_lock(path):           # one builder; processes beside it wait and read what it wrote
+            value = _read_pickle(path)
+            if value is not None:
+                return value
+            value = build()
+            tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+            with open(tmp, "wb") as f:
+                pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
+            tmp.replace(path)
         return value
+
+
+def _read_pickle(path: Path):
+    """A cache entry's value, or None when it is not built yet (or was pruned since: another version's)."""
+    try:
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    except FileNotFoundError:
+        return None
 
 
 def _plan_digest(plan) -> str:
