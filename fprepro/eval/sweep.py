@@ -435,19 +435,26 @@ def one_blas_thread():
 def dask_client(scheduler: str | None = None, workers: int = 2):
     """A ``distributed.Client``: on the cluster at ``scheduler`` (``tcp://host:8786``) or on a
     ``LocalCluster`` of ``workers`` processes, one thread and one BLAS thread each."""
-    import logging
-    from distributed import Client, LocalCluster      # only for a distributed run
+    from distributed import Client      # only for a distributed run
     if scheduler:
         with Client(scheduler) as client:
             yield client
         return
+    with local_cluster(workers) as cluster, Client(cluster) as client:
+        yield client
+
+
+def local_cluster(workers: int):
+    """A ``distributed.LocalCluster`` of ``workers`` processes, one thread and one BLAS thread each (a notebook
+    that runs several sweeps starts one and hands its ``scheduler_address`` to each: the workers, their imports
+    and their set-ups are made once)."""
+    import logging
+    from distributed import LocalCluster      # only for a distributed run
     if workers < 1:
         raise FpreproError(f"--workers must be at least 1, got {workers}")
     with one_blas_thread():
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.CRITICAL)
-    with cluster, Client(cluster) as client:
-        yield client
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                            silence_logs=logging.CRITICAL)
 
 
 def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: int = 2, progress=None,
