@@ -6,3 +6,17 @@ import sys
 def run_cli(*args):
     """``python -m fprepro ARGS`` in a subprocess: the CompletedProcess with text stdout/stderr."""
     return subprocess.run([sys.executable, "-m", "fprepro", *map(str, args)], capture_output=True, text=True)
+
+
+def gen_1_setup():
+    """A short real recording on the generated plan gen_1 (60 frames) with its prepared floorplan and fits, for the
+    localization tests."""
+    from fprepro.eval.localization import setup_scene
+    from fprepro.eval.recording import RouteSpec
+    from fprepro.localization.encoder import load_encoder
+    from fprepro.localization.localizer import LocalizerConfig
+    from fprepro.sim.config import load_environment
+    scene = load_environment().scene("gen_1")
+    spec = RouteSpec("test/gen_1", scene.source, ((42.0, 154.0), (160.0, 116.0), (332.0, 110.0)),
+                     scene.true_meters_per_pixel, scene.clutter, seed=3, max_frames=60)
+    return setup_scene(spec, load_encoder(), LocalizerConfig(region_samples=4))

@@ -8,10 +8,10 @@ likelihood field and KLD stop are bit for bit the reference.
 """
 import numpy as np
 import pytest
+from helpers import gen_1_setup
 
 from fprepro.errors import FpreproError
-from fprepro.eval.localization import replay_amcl, replay_ours, setup_scene
-from fprepro.eval.recording import RouteSpec
+from fprepro.eval.localization import replay_amcl, replay_ours
 from fprepro.geometry import Pose2D, wrap_angle, wrap_residual
 from fprepro.localization import kernels
 from fprepro.localization.amcl import AmclConfig, LikelihoodField, bin_keys, kld_count, likelihood_field_weights
@@ -19,7 +19,6 @@ from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import LocalizerConfig
 from fprepro.localization.particle_filter import (FilterConfig, GaussianMixtureSensorModel, ParticleFilter,
                                                   ScaleEstimator, logsumexp, mixture_log_density)
-from fprepro.sim.config import load_environment
 
 RTOL = 1e-9          # relative, particle filter (module docstring)
 ATOL_PX = 1e-9       # absolute floor for coordinates near zero (pixels / radians)
@@ -27,11 +26,7 @@ ATOL_PX = 1e-9       # absolute floor for coordinates near zero (pixels / radian
 
 @pytest.fixture(scope="module")
 def setup():
-    env = load_environment()
-    scene = env.scene("gen_1")
-    spec = RouteSpec("test/gen_1", scene.source, ((42.0, 154.0), (160.0, 116.0), (332.0, 110.0)),
-                     scene.true_meters_per_pixel, scene.clutter, seed=3, max_frames=60)
-    return setup_scene(spec, load_encoder(), LocalizerConfig(region_samples=4))
+    return gen_1_setup()
 
 
 @pytest.fixture(scope="module")

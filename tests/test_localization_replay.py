@@ -4,21 +4,15 @@ import json
 import numpy as np
 import pytest
 
-from fprepro.eval.localization import frames_to_recover, run_method, setup_scene
-from fprepro.eval.recording import RouteSpec, record_route
+from fprepro.eval.localization import frames_to_recover, run_method
+from fprepro.eval.recording import record_route
 from fprepro.localization.encoder import load_encoder
-from fprepro.localization.localizer import LocalizerConfig
-from fprepro.sim.config import load_environment
-from helpers import run_cli
+from helpers import gen_1_setup, run_cli
 
 
 @pytest.fixture(scope="module")
 def setup():
-    env = load_environment()
-    scene = env.scene("gen_1")
-    spec = RouteSpec("test/gen_1", scene.source, ((42.0, 154.0), (160.0, 116.0), (332.0, 110.0)),
-                     scene.true_meters_per_pixel, scene.clutter, seed=3, max_frames=60)
-    return setup_scene(spec, load_encoder(), LocalizerConfig(region_samples=4))
+    return gen_1_setup()
 
 
 def test_a_recording_is_cached_and_keeps_truth_apart(setup):

@@ -110,8 +110,9 @@ def cast_rays(free: np.ndarray, origins: np.ndarray, angles: np.ndarray, max_ran
 
 
 @numba.njit(cache=True)
-def _boundary_t(o: float, c: float, d: float) -> float:
-    """The ray parameter of the next cell boundary along one axis (``inf`` for an axis the ray does not move on)."""
+def next_boundary(o: float, c: float, d: float) -> float:
+    """The ray parameter (from the origin ``o``, in cell ``c``) of the next cell boundary along one axis (``inf``
+    for an axis the ray does not move on); shared with the LiDAR's walls cast (:mod:`fprepro.sim.lidar_walls`)."""
     if d > 0:
         return (c + 1 - o) / d
     if d < 0:
@@ -132,7 +133,7 @@ def _cast_compiled(occ, dist, W, ox, oy, dx, dy, max_range):
         t = 0.0
         fx, fy = math.floor(x0 + t * ux), math.floor(y0 + t * uy)
         cx, cy = int(fx), int(fy)
-        tmx, tmy = _boundary_t(x0, fx, ux), _boundary_t(y0, fy, uy)
+        tmx, tmy = next_boundary(x0, fx, ux), next_boundary(y0, fy, uy)
         while True:
             lin = cy * W + cx
             if occ[lin]:
@@ -145,7 +146,7 @@ def _cast_compiled(occ, dist, W, ox, oy, dx, dy, max_range):
                 t += d - SAFE_MARGIN
                 fx, fy = math.floor(x0 + t * ux), math.floor(y0 + t * uy)
                 cx, cy = int(fx), int(fy)
-                tmx, tmy = _boundary_t(x0, fx, ux), _boundary_t(y0, fy, uy)
+                tmx, tmy = next_boundary(x0, fx, ux), next_boundary(y0, fy, uy)
             elif tmx <= tmy:
                 t = tmx
                 cx += sx

@@ -36,7 +36,7 @@ import numpy as np
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import clearance
-from fprepro.floorplan.raycast import JUMP_MIN_CLEARANCE, SAFE_MARGIN
+from fprepro.floorplan.raycast import JUMP_MIN_CLEARANCE, SAFE_MARGIN, next_boundary
 from fprepro.sim.world import SLAB_MARGIN
 
 
@@ -49,16 +49,6 @@ def _occupied(occ: np.ndarray, cx: int, cy: int) -> bool:
 
 
 @numba.njit(cache=True)
-def _boundary(p: float, c: int, u: float) -> float:
-    """Ray parameter (from the origin ``p``) of the next cell boundary along one axis."""
-    if u > 0:
-        return (c + 1 - p) / u
-    if u < 0:
-        return (c - p) / u
-    return np.inf
-
-
-@numba.njit(cache=True)
 def wall_range(occ: np.ndarray, clear: np.ndarray, px: float, py: float, ux: float, uy: float,
                limit: float) -> float:
     """Cells along the unit ray ``(px, py) + t (ux, uy)`` (grid cells) to the first cell edge where occupancy
@@ -66,7 +56,7 @@ def wall_range(occ: np.ndarray, clear: np.ndarray, px: float, py: float, ux: flo
     exact jumps of :mod:`fprepro.floorplan.raycast`."""
     cx, cy = int(np.floor(px)), int(np.floor(py))
     start = _occupied(occ, cx, cy)
-    tmx, tmy = _boundary(px, cx, ux), _boundary(py, cy, uy)
+    tmx, tmy = next_boundary(px, cx, ux), next_boundary(py, cy, uy)
     tdx = 1.0 / abs(ux) if ux != 0 else np.inf
     tdy = 1.0 / abs(uy) if uy != 0 else np.inf
     sx, sy = (1 if ux > 0 else -1), (1 if uy > 0 else -1)
@@ -78,7 +68,7 @@ def wall_range(occ: np.ndarray, clear: np.ndarray, px: float, py: float, ux: flo
             if t > limit:
                 return np.inf
             cx, cy = int(np.floor(px + t * ux)), int(np.floor(py + t * uy))
-            tmx, tmy = _boundary(px, cx, ux), _boundary(py, cy, uy)
+            tmx, tmy = next_boundary(px, cx, ux), next_boundary(py, cy, uy)
             continue
         if tmx <= tmy:                                   # x first on a tie, as the virtual scans
             t, cx, tmx = tmx, cx + sx, tmx + tdx
