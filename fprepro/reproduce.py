@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import os
 import resource
-import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
@@ -171,7 +170,7 @@ def run_side_by_side(todo: list, jobs: int, out: Path, profile: str, stamps: dic
     """Execute ``todo`` (in that order of preference) ``jobs`` at a time, each once the notebooks it reads have
     finished; stamps each as it finishes and prints one line.  The first failure stops new starts and is raised
     once the running ones have finished."""
-    pending, running, lock, failure = {b.stem for b in todo}, {}, threading.Lock(), None
+    pending, running, failure = {b.stem for b in todo}, {}, None
     queue = list(todo)
     with quiet_fds(stdout=False, stderr=True), ThreadPoolExecutor(max_workers=jobs) as pool:   # kernels' warnings
         while queue or running:
@@ -191,11 +190,10 @@ def run_side_by_side(todo: list, jobs: int, out: Path, profile: str, stamps: dic
                     failure = failure or fut.exception()
                     continue
                 seconds = fut.result()
-                with lock:
-                    timings[book.stem] = seconds
-                    stamps[book.name] = {"key": stage_key(book, profile, kit), "seconds": round(seconds, 1),
-                                         "profile": profile}
-                    write_stamps(out, stamps)
+                timings[book.stem] = seconds          # only this loop writes them: the pool's threads just execute
+                stamps[book.name] = {"key": stage_key(book, profile, kit), "seconds": round(seconds, 1),
+                                     "profile": profile}
+                write_stamps(out, stamps)
                 print(f"[{len(timings)}/{total}] {book.name}: ok in {seconds:.0f} s{budget_note(seconds, profile)} "
                       f"({(time.perf_counter() - start) / 60:.1f} min so far) -> {out / book.name}", flush=True)
             if failure is not None and not running:

@@ -17,7 +17,7 @@ occupied cell met is the same as plain traversal's.
 Ranges are in floorplan pixels: the ray parameter at which the ray enters the
 first occupied cell (the image border counts as a wall).
 
-Two kernels run it (:data:`KERNELS`): ``numba`` (the default), each ray's loop compiled, and ``numpy``, the
+Two kernels run it (:data:`fprepro.kernels.KERNELS`): ``numba`` (the default), each ray's loop compiled, and ``numpy``, the
 reference above with every live ray advanced per iteration; they do the same float operations per ray, so
 the ranges are equal bit for bit (``tests/test_floorplan.py``).
 """
@@ -29,12 +29,12 @@ import numba
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.kernels import check_kernel
 from fprepro.floorplan.io import clearance as clearance_map
 from fprepro.scan import DEFAULT_BEAMS, Scan, beam_angles
 
 JUMP_MIN_CLEARANCE = 3.0
 SAFE_MARGIN = 1.5
-KERNELS = ("numba", "numpy")
 
 
 def _cell_state(ox, oy, dx, dy, t):
@@ -54,8 +54,7 @@ def cast_rays(free: np.ndarray, origins: np.ndarray, angles: np.ndarray, max_ran
     ``free`` is the free-space mask; ``clearance`` its :func:`fprepro.floorplan.io.clearance`
     (computed if not given).  Rays with no hit within ``max_range`` return ``max_range``.
     """
-    if kernel not in KERNELS:
-        raise FpreproError(f"unknown ray-cast kernel {kernel!r}; use one of {', '.join(KERNELS)}")
+    check_kernel(kernel, "ray-cast")
     h, w = free.shape
     if clearance is None:
         clearance = clearance_map(free)

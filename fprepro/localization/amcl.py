@@ -87,6 +87,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from fprepro.errors import FpreproError
+from fprepro.kernels import check_kernel
 from fprepro.geometry import Pose2D, wrap_angle
 from fprepro.localization import kernels
 from fprepro.scan import Scan
@@ -147,8 +148,7 @@ class AmclConfig:
                 raise FpreproError(f"AMCL parameter {name} must be a positive number, got {v!r}")
         if len(self.initial_std) != 3 or any(not np.isfinite(v) or v < 0 for v in self.initial_std):
             raise FpreproError(f"AMCL initial_std must be three non-negative numbers, got {self.initial_std!r}")
-        if self.kernel not in kernels.KERNELS:
-            raise FpreproError(f"AMCL kernel must be one of {kernels.KERNELS}, got {self.kernel!r}")
+        check_kernel(self.kernel, "AMCL")
 
     @property
     def alphas(self) -> tuple[float, float, float, float]:

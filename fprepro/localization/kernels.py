@@ -1,7 +1,7 @@
 """Compiled kernels of the robot's localization step (paper III-C.3) and of the AMCL baseline (IV-B.2), numba.
 
 Each kernel computes what a numpy function beside it computes -- that one stays the tested reference,
-selected with ``FilterConfig(kernel="numpy")`` / ``AmclConfig(kernel="numpy")`` (:data:`KERNELS`) -- in
+selected with ``FilterConfig(kernel="numpy")`` / ``AmclConfig(kernel="numpy")`` (:data:`fprepro.kernels.KERNELS`) -- in
 one pass over the particles, with no ``(N, K)`` or ``(N, beams)`` temporaries and no per-call overhead of
 a few dozen numpy calls:
 
@@ -38,7 +38,6 @@ import math
 import numba
 import numpy as np
 
-KERNELS = ("numba", "numpy")     # FilterConfig.kernel / AmclConfig.kernel: compiled, or the numpy reference
 LOG_2PI = math.log(2.0 * math.pi)
 TWO_PI = 2.0 * math.pi
 

@@ -73,6 +73,7 @@ from typing import Sequence
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.kernels import check_kernel
 from fprepro.geometry import Pose2D, step_turn, wrap_angle, wrap_residual
 from fprepro.localization import kernels
 from fprepro.stages import PoseHypothesis, SensorModel
@@ -115,11 +116,6 @@ def _pose_rows(hypotheses: Sequence[PoseHypothesis]) -> np.ndarray:
     return np.array([h.pose.as_array() for h in hypotheses], dtype=float).reshape(-1, 3)
 
 
-def _check_kernel(kernel: str) -> str:
-    if kernel not in kernels.KERNELS:
-        raise FpreproError(f"kernel must be one of {kernels.KERNELS}, got {kernel!r}")
-    return kernel
-
 
 # ---------------------------------------------------------------------------- sensor model (III-C.3)
 
@@ -151,7 +147,7 @@ def mixture_log_density(particles: np.ndarray, means: np.ndarray, sigma: np.ndar
     s = np.broadcast_to(np.asarray(sigma, dtype=float), mu.shape)
     if not np.all(np.isfinite(s)) or np.any(s <= 0):
         raise FpreproError(f"mixture standard deviations must be positive, got {np.asarray(sigma).tolist()}")
-    if _check_kernel(kernel) == "numba":
+    if check_kernel(kernel, "particle filter") == "numba":
         return kernels.mixture_log_density(np.ascontiguousarray(x), np.ascontiguousarray(mu), np.ascontiguousarray(s))
     maha = squared_mahalanobis(x, mu, s)                                   # (N, K)
     log_norm = -0.5 * (3 * LOG_2PI + np.sum(np.log(s ** 2), axis=-1))     # (K,) = -1/2 log((2pi)^3 det)
@@ -382,7 +378,7 @@ class FilterConfig:
             _positive("FilterConfig.scale_gate", self.scale_gate)
         if int(self.scale_bootstrap) < 1:
             raise FpreproError(f"FilterConfig.scale_bootstrap must be at least 1, got {self.scale_bootstrap!r}")
-        _check_kernel(self.kernel)
+        check_kernel(self.kernel, "particle filter")
 
     @classmethod
     def paper(cls, **kw) -> "FilterConfig":

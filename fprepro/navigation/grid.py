@@ -28,6 +28,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from fprepro.errors import FpreproError
+from fprepro.kernels import check_kernel
 from fprepro.navigation.mppi import OFF_GRID_DISTANCE, ObstacleField, densify
 from fprepro.perception.occupancy import clip_to_box
 
@@ -36,7 +37,6 @@ SQRT2 = float(np.sqrt(2.0))
 MOVES = np.array([(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)], np.int64)
 MOVE_COST = np.where(np.abs(MOVES).sum(axis=1) == 2, SQRT2, 1.0)
 SNAP_CELLS = 3
-ASTAR_KERNELS = ("numba", "numpy")     # grid_astar: compiled, or the numpy reference
 DETOUR_AHEAD_M = 4.0          # local_detour: the stretch of the global path checked against the egocentric map
 DETOUR_MARGINS_M = (0.1, 0.0)  # ... and the clearance beyond the robot radius its detour keeps (first try, fallback)
 DETOUR_STRETCH, DETOUR_SLACK_M = 2.0, 2.0   # ... and the longest detour: this times the stretch it replaces, plus this
@@ -92,9 +92,7 @@ def grid_astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
     d_row = np.abs(np.arange(n // wp, dtype=float) - t // wp)[:, None]
     d_col = np.abs(np.arange(wp, dtype=float) - t % wp)[None, :]
     heur = octile(d_row, d_col).reshape(-1)            # to the goal, every padded cell
-    if kernel not in ASTAR_KERNELS:
-        raise FpreproError(f"unknown A* kernel {kernel!r}; use one of {', '.join(ASTAR_KERNELS)}")
-    search = astar_search if kernel == "numba" else astar_search_numpy
+    search = astar_search if check_kernel(kernel, "A*") == "numba" else astar_search_numpy
     found, parent = search(legal, off, MOVE_COST, heur, s, t)
     return trace(parent, s, t, wp) if found else None
 

@@ -55,12 +55,12 @@ from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
 from fprepro.errors import FpreproError
+from fprepro.kernels import check_kernel
 from fprepro.navigation.mppi_kernels import candidate_points, rollout_costs
 
 OFF_GRID_DISTANCE = 10.0        # metres: the clearance of a point off the obstacle grid (treated as far)
 PATH_SPACING = 0.05             # metres between the points of the densified global path
 HEADING_NEAR_M = 0.3            # metres: within this of the lookahead point the heading term is 0
-KERNELS = ("numba", "numpy")    # MppiConfig.kernel: the compiled scores, or the numpy reference
 
 
 @dataclass(frozen=True)
@@ -107,9 +107,7 @@ class MppiConfig:
             ("robot_radius", self.robot_radius > 0, "> 0 m"),
             ("lookahead_m", self.lookahead_m >= 0, ">= 0 m"),
         ]
-        if self.kernel not in KERNELS:
-            raise FpreproError(f"MppiConfig.kernel = {self.kernel!r} is not allowed; it must be one of "
-                               f"{', '.join(KERNELS)} (robot.toml [mppi]).")
+        check_kernel(self.kernel, "MPPI (robot.toml [mppi])")
         for name, ok, allowed in checks:
             value = getattr(self, name)
             if not np.isfinite(value) or not ok:

@@ -61,6 +61,7 @@ from functools import lru_cache
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.kernels import check_kernel
 from fprepro.perception import kernels
 from fprepro.scan import DEFAULT_BEAMS, Scan
 from fprepro.sensors import PerceptionSpec, PointCloud
@@ -158,8 +159,7 @@ def outer_boundary(cloud: PointCloud, beams: int = DEFAULT_BEAMS, min_height: fl
     if estimator not in BOUNDARY_ESTIMATORS:
         raise FpreproError(f"unknown outer-boundary estimator {estimator!r}; use one of "
                            f"{', '.join(BOUNDARY_ESTIMATORS)}")
-    if kernel not in kernels.KERNELS:
-        raise FpreproError(f"unknown perception kernel {kernel!r}; use one of {', '.join(kernels.KERNELS)}")
+    check_kernel(kernel, "perception")
     p = cloud.points
     z = p[:, 2] + cloud.sensor_height
     keep = (z >= min_height) & (z <= max_height)

@@ -1,7 +1,7 @@
 """Compiled kernels of the perception step (paper III-B.1 map, III-B.2 outer boundary), numba.
 
 Each kernel computes what a numpy function beside it computes -- that one stays the tested reference,
-selected with ``robot.toml [perception] kernel = "numpy"`` (:data:`KERNELS`) -- with the same
+selected with ``robot.toml [perception] kernel = "numpy"`` (:data:`fprepro.kernels.KERNELS`) -- with the same
 float32/float64 arithmetic in the same order, so the results are bit-identical
 (``tests/test_perception_compiled.py``), but one pass over the data and no large temporaries:
 
@@ -25,7 +25,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-KERNELS = ("numba", "numpy")           # robot.toml [perception] kernel: compiled, or the numpy reference
 UNMARKED, END, HIT, PASSED = 0, 1, 2, 3  # flags of one cell during one frame (all UNMARKED between frames)
 
 

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fprepro.errors import FpreproError
+from fprepro.kernels import check_kernel
 from fprepro.geometry import Pose2D
 from fprepro.perception import kernels
 from fprepro.sensors import PerceptionSpec, PointCloud
@@ -100,9 +101,7 @@ class EgocentricMap:
         nz = int(round(self.spec.size_z / self.spec.cell))
         if n < 4 or nz < 1 or n % 2:
             raise FpreproError(f"egocentric map of {n}x{n}x{nz} cells; size_xy / cell must be an even number >= 4")
-        if self.spec.kernel not in kernels.KERNELS:
-            raise FpreproError(f"unknown perception kernel {self.spec.kernel!r}; use one of {', '.join(kernels.KERNELS)} "
-                               "(robot.toml [perception] kernel)")
+        check_kernel(self.spec.kernel, "perception")
         if not self.occupied_decay >= 0:
             raise FpreproError(f"occupied_decay must be >= 0 log-odds per frame, got {self.occupied_decay!r} "
                                "(robot.toml [perception])")

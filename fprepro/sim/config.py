@@ -25,7 +25,7 @@ from fprepro.geometry import Pose2D, check_scale
 from fprepro.paths import ENVIRONMENT, REPO
 from fprepro.navigation.mppi import MppiConfig
 from fprepro.perception.boundary import BOUNDARY_ESTIMATORS
-from fprepro.perception.kernels import KERNELS
+from fprepro.kernels import KERNELS
 from fprepro.sensors import LIDAR_BACKENDS, LidarSpec, NavigationSpec, PerceptionSpec, RobotSpec
 
 
