@@ -1,14 +1,14 @@
-"""The kit's shape, checked (``shared/DESIGN.md``): one-way imports and ground truth only in eval/sim.
+"""The kit's shape, checked (``shared/DESIGN.md``): one-way imports and ground truth only in sim, eval and experiments.
 
 Every module's imports are read with ``ast`` (top-level and inside functions alike) and checked
 against the dependency order of paper Fig. 1::
 
     errors/geometry/scan/timing/paths/sensors/stages/console -> floorplan -> perception
-        -> localization -> graph -> navigation -> sim -> eval
+        -> localization -> graph -> navigation -> sim -> eval (the evaluator) -> experiments
         -> harness (commands: the command line and its benchmarks; __main__, reproduce, pipeline, architecture)
 
 A module may import only modules of its own rank or lower, and the import graph has no cycle, so
-the robot-side stages can never import ``fprepro.sim`` or ``fprepro.eval``, the only places that
+the robot-side stages can never import ``fprepro.sim``, ``fprepro.eval`` or ``fprepro.experiments``, the only places that
 hold the true pose and the true scale; robot-side code must not even name them
 (:func:`ground_truth_violations`).  The rule has no exemption: every module of a robot-side package
 has its stage's rank, and the commands that drive a stage in the simulator live in
@@ -25,8 +25,8 @@ import networkx as nx
 
 PACKAGE = Path(__file__).resolve().parent
 
-RANKS = {"floorplan": 1, "perception": 2, "localization": 3, "graph": 4, "navigation": 5, "sim": 6, "eval": 7}
-HARNESS_RANK = 8
+RANKS = {"floorplan": 1, "perception": 2, "localization": 3, "graph": 4, "navigation": 5, "sim": 6, "eval": 7, "experiments": 8}
+HARNESS_RANK = 9
 HARNESS_TOP = {"commands", "__main__", "reproduce", "pipeline", "architecture"}     # fprepro.X at the harness rank
 ROBOT_SIDE = ("floorplan", "perception", "localization", "graph", "navigation")
 # names that only the simulator and the evaluator may use
@@ -176,7 +176,7 @@ def draw_import_graph(ax, root: Path = PACKAGE) -> None:
     for n, (x, y) in pos.items():
         robot = n in ROBOT_SIDE
         ax.text(x, y, n, ha="center", va="center", fontsize=8,
-                bbox=dict(boxstyle="round", fc="#e8f0fb" if robot else "#fdf0e0" if n in ("sim", "eval") else "#eeeeee",
+                bbox=dict(boxstyle="round", fc="#e8f0fb" if robot else "#fdf0e0" if n in ("sim", "eval", "experiments") else "#eeeeee",
                           ec="#30507a"))
     ax.set_xlim(0, 1)
     ax.set_ylim(-0.7, max(by_rank) + 0.7)

@@ -2,7 +2,7 @@
 
 Executed notebooks go to ``results/notebooks/`` (and as HTML beside them), figures to
 ``results/figures/`` (the notebooks save them there), and ``results/index.html`` shows Table II and
-Table III beside the paper's numbers with every figure (:mod:`fprepro.eval.report`).  The profile (``quick`` or ``full``) is passed
+Table III beside the paper's numbers with every figure (:mod:`fprepro.experiments.report`).  The profile (``quick`` or ``full``) is passed
 as the ``profile`` parameter and as ``FPREPRO_PROFILE``.
 
 Every core busy: up to ``--jobs`` notebooks run at once (default: the machine's cores), longest expected
@@ -19,7 +19,7 @@ start (:func:`fprepro.eval.cache.prune_cache`) and its size is printed at the en
 Resumable: a notebook executed before from the same notebook file, profile and version of the kit
 (:func:`fprepro.paths.kit_version`: the package's source, ``environment/``, ``data/``) is skipped;
 ``results/notebooks/stamps.json`` holds what each executed copy was made from.  ``--force`` reruns all.
-The tables inside the notebooks are cached the same way (:func:`fprepro.eval.sweep.run_experiment`).
+The tables inside the notebooks are cached the same way (:func:`fprepro.experiments.sweep.run_experiment`).
 """
 from __future__ import annotations
 
@@ -152,7 +152,7 @@ def run_reproduce(args) -> int:
         else:
             todo.append(book)
     run_side_by_side(schedule_order(todo, stamps), jobs, out, args.profile, stamps, kit, timings, start, len(books))
-    from fprepro.eval.report import export_notebooks, write_index   # nbconvert: loaded only for this command
+    from fprepro.experiments.report import export_notebooks, write_index   # nbconvert: loaded only for this command
     export_notebooks(out)
     earlier = {Path(name).stem: v["seconds"] for name, v in stamps.items() if v.get("profile") == args.profile}
     index = write_index(args.profile, timings={**earlier, **timings})   # every notebook's last run of the profile

@@ -2,7 +2,8 @@
 kept, nothing outside FPREPRO_CACHE or unrecognised is touched."""
 import pytest
 
-from fprepro.eval import cache, sweep
+from fprepro.eval import cache
+from fprepro.experiments import sweep
 from fprepro.eval.recording import recording_version
 from fprepro.localization.dataset import dataset_version
 from fprepro.paths import kit_version, name_version, versioned_name
@@ -92,7 +93,7 @@ def test_processes_side_by_side_build_a_missing_entry_once(tmp_path, monkeypatch
     monkeypatch.setenv("FPREPRO_CACHE", str(tmp_path / "cache"))
     log = tmp_path / "builds.log"
     code = ("import time, sys\n"
-            "from fprepro.eval.sweep import SetupCache\n"
+            "from fprepro.experiments.sweep import SetupCache\n"
             "def build():\n"
             f"    open({str(log)!r}, 'a').write('built\\n'); time.sleep(2.0); return {{'value': 42}}\n"
             "print(SetupCache()._on_disk('prepared', {'kind': 'lock-test'}, build)['value'])\n")

@@ -1,6 +1,6 @@
-"""The paper's claims judged with their spread (fprepro.eval.claims): a tie within one std is a tie."""
-from fprepro.eval import claims
-from fprepro.eval.claims import Cell, best_of, ordering
+"""The paper's claims judged with their spread (fprepro.experiments.claims): a tie within one std is a tie."""
+from fprepro.experiments import claims
+from fprepro.experiments.claims import Cell, best_of, ordering
 
 
 def test_an_ordering_holds_only_beyond_the_larger_std():

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from fprepro.errors import FpreproError
-from fprepro.eval import sweep
+from fprepro.experiments import sweep
 from fprepro.paths import REPO
 
 DASK = Path(sys.executable).with_name("dask")        # the project's .venv

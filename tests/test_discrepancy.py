@@ -1,4 +1,4 @@
-"""The floorplan-discrepancy sweep (fprepro.eval.discrepancy, beyond the paper): its tasks, its table and
+"""The floorplan-discrepancy sweep (fprepro.experiments.discrepancy, beyond the paper): its tasks, its table and
 its answers, from hand-made tidy rows with known values; and one real localization episode of it."""
 from dataclasses import replace
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from fprepro.errors import FpreproError
-from fprepro.eval import discrepancy as dq
-from fprepro.eval import sweep
+from fprepro.experiments import discrepancy as dq
+from fprepro.experiments import sweep
 from fprepro.eval.navigation import TABLE3_ROWS
 
 

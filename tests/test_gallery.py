@@ -1,9 +1,9 @@
-"""The gallery of plans the kit was not tuned on (fprepro.eval.gallery): its plans, scale rule and table."""
+"""The gallery of plans the kit was not tuned on (fprepro.experiments.gallery): its plans, scale rule and table."""
 import numpy as np
 import pytest
 
 from fprepro.errors import FpreproError
-from fprepro.eval.gallery import (HM3D_MAPS, SHEET_SEEDS, ftg_counts, gallery_markdown, gallery_plans, gallery_table,
+from fprepro.experiments.gallery import (HM3D_MAPS, SHEET_SEEDS, ftg_counts, gallery_markdown, gallery_plans, gallery_table,
                                   passage_scale)
 from fprepro.localization.dataset import DatasetConfig
 

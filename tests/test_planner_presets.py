@@ -130,7 +130,7 @@ def test_the_paper_route_set_has_eight_chained_routes_per_evaluation_scene():
 
 def test_a_paper_row_of_table3_is_compared_with_the_papers_row_of_its_method():
     from fprepro.eval.navigation import table3_markdown
-    from fprepro.eval.sweep import table3_from_rows
+    from fprepro.experiments.sweep import table3_from_rows
     rows = [{"experiment": "table3", "profile": "quick", "scene": "hm3d_1", "row": label, "seed_index": 0,
              "seed": 1, "route": i, "success": ok, "spl": 0.5 * ok, "path_m": 8.0, "shortest_m": 4.0, "time_s": 9.0}
             for label in ("F Node Only (paper)", "Ours, estimated pose") for i, ok in enumerate((True, False))]

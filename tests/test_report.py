@@ -1,7 +1,7 @@
-"""results/index.html (fprepro.eval.report): tables beside the paper's numbers with the difference, figures."""
+"""results/index.html (fprepro.experiments.report): tables beside the paper's numbers with the difference, figures."""
 import json
 
-from fprepro.eval.report import comparison, write_index
+from fprepro.experiments.report import comparison, write_index
 from fprepro.paths import DATA
 
 
@@ -67,7 +67,7 @@ def test_kit_version_follows_the_package_source(tmp_path, monkeypatch):
 
 
 def test_the_index_page_shows_the_gallery_when_it_was_run(tmp_path):
-    from fprepro.eval.gallery import gallery_table
+    from fprepro.experiments.gallery import gallery_table
     row = {"name": "hm3d_4", "kind": "HM3D map", "meters_per_pixel": 0.0225, "ftg_nodes_raw": 40,
            "ftg_nodes_clean": 40, "ftg_components_raw": 1, "ftg_components_clean": 1, "retrieval_top10": 0.8,
            "ate_m": 0.1, "rpe_m": 0.01, "scale_error_pct": -1.0, "global_start_frames": 12, "sr_true": 1.0,

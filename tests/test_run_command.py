@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from fprepro.eval.user_plan import BAND_M, route_band
+from fprepro.experiments.user_plan import BAND_M, route_band
 from helpers import run_cli
 
 

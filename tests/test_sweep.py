@@ -1,4 +1,4 @@
-"""Sweeps (fprepro.eval.sweep): a Dask run gives the serial run's table; the same seed, the same bytes."""
+"""Sweeps (fprepro.experiments.sweep): a Dask run gives the serial run's table; the same seed, the same bytes."""
 import json
 import subprocess
 import sys
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fprepro.errors import FpreproError
-from fprepro.eval import sweep
+from fprepro.experiments import sweep
 from fprepro.paths import REPO
 
 SCENE = ("hm3d_1",)

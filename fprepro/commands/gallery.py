@@ -1,4 +1,4 @@
-"""``python -m fprepro gallery``: the whole pipeline on plans the kit was not tuned on (:mod:`fprepro.eval.gallery`).
+"""``python -m fprepro gallery``: the whole pipeline on plans the kit was not tuned on (:mod:`fprepro.experiments.gallery`).
 
 ``gallery [--profile quick|full] [--plans NAME ...] [--seed K] [--workers W] [--scheduler ADDRESS] [--json]``
 runs one row per plan (FTG before/after the clean-up, retrieval top-10, ATE, RPE, scale error, global-start
@@ -37,7 +37,7 @@ def run_gallery_command(args) -> int:
     if args.workers < 1:
         raise FpreproError(f"--workers must be at least 1, got {args.workers}")
     # the whole stack (torch, pybullet, dask): loaded only when the command runs
-    from fprepro.eval import gallery
+    from fprepro.experiments import gallery
     from fprepro.paths import results_dir
     plans = gallery.gallery_plans(args.profile, args.plans)
     t0 = time.time()

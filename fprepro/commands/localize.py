@@ -12,7 +12,7 @@
   reference scans per node region (default 32; 0: the paper's one scan per node).
 - ``localize ... --tum FILE``: the estimate as a TUM file, and the evaluator's true trajectory beside it as
   ``FILE.truth.tum`` (same stamps; both in the floorplan frame in metres), the pair ``evo_ape`` reads.
-- ``table2``: Table II through the sweep runner (:mod:`fprepro.eval.sweep`).
+- ``table2``: Table II through the sweep runner (:mod:`fprepro.experiments.sweep`).
 """
 from __future__ import annotations
 
@@ -157,7 +157,7 @@ def write_tum_pair(episode, tum) -> None:
 
 def run_table2(args) -> int:
     from fprepro.eval.localization import table2_markdown, write_table2   # heavy: torch, pybullet
-    from fprepro.eval.sweep import table2   # heavy: torch, pybullet, dask
+    from fprepro.experiments.sweep import table2   # heavy: torch, pybullet, dask
     return run_table_command(args, table2, table2_markdown, write_table2)
 
 

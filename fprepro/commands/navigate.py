@@ -42,7 +42,7 @@ def run_navigate(args) -> int:
     check_world_arguments(args)
     # heavy (pybullet): loaded only when the command runs
     from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes
-    from fprepro.eval.user_plan import plan_goals
+    from fprepro.experiments.user_plan import plan_goals
     from fprepro.floorplan.interpreter import interpret
     from fprepro.floorplan.sources import open_floorplan
     from fprepro.geometry import check_scale
@@ -70,5 +70,5 @@ def run_navigate(args) -> int:
 
 def run_table3(args) -> int:
     from fprepro.eval.navigation import table3_markdown, write_table3   # heavy: pybullet
-    from fprepro.eval.sweep import table3   # heavy: pybullet, dask
+    from fprepro.experiments.sweep import table3   # heavy: pybullet, dask
     return run_table_command(args, table3, table3_markdown, write_table3)

@@ -6,7 +6,7 @@
 2. a cluttered pybullet world is built from the plan at the true scale ``S`` -- the simulator's and the
    evaluator's only; the robot is never told it;
 3. up to ``N`` seeded point goals are planned between FTG nodes, their geodesic length in the plan's band
-   (5-12 m, shrunk for a small plan; :mod:`fprepro.eval.user_plan`); fewer than ``N`` routes are run as
+   (5-12 m, shrunk for a small plan; :mod:`fprepro.experiments.user_plan`); fewer than ``N`` routes are run as
    found and said so, none at all is refused (exit 2) before anything is driven;
 4. a seeded route through far-apart FTG nodes is driven and localized with ours (III-B, III-C): ATE, RPE
    and the robot's scale estimate;
@@ -81,7 +81,7 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     from fprepro.eval import figures as lf
     from fprepro.eval.localization import PROFILE_FRAMES
     from fprepro.eval.navigation import metrics, run_episodes
-    from fprepro.eval.user_plan import localized_route, plan_goals
+    from fprepro.experiments.user_plan import localized_route, plan_goals
     from fprepro.floorplan.figures import draw_ftg
     from fprepro.floorplan.interpreter import interpret
     from fprepro.floorplan.sources import open_floorplan

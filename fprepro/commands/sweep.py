@@ -1,4 +1,4 @@
-"""``python -m fprepro sweep``: an experiment's episodes as independent tasks on Dask (:mod:`fprepro.eval.sweep`).
+"""``python -m fprepro sweep``: an experiment's episodes as independent tasks on Dask (:mod:`fprepro.experiments.sweep`).
 
 ``sweep --experiment table2|table3|scale|kidnap|discrepancy [--profile quick|full] [--seeds N] [--root-seed R]
 [--design quick|full] [--scheduler ADDRESS] [--workers W] [--out FILE]`` writes the tidy CSV (one row per episode) to ``FILE``
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from fprepro.errors import FpreproError
 from fprepro.timing import cores
-from fprepro.eval.experiment_names import EXPERIMENTS
+from fprepro.experiments.experiment_names import EXPERIMENTS
 
 
 def add_commands(sub) -> None:
@@ -45,7 +45,7 @@ def run_sweep(args) -> int:
         raise FpreproError(f"--out must name a .csv file, got {args.out}")
     if args.design is not None and args.experiment != "discrepancy":
         raise FpreproError(f"--design is the discrepancy sweep's (its worlds); {args.experiment} has none")
-    from fprepro.eval import sweep   # heavy: torch, pybullet, dask
+    from fprepro.experiments import sweep   # heavy: torch, pybullet, dask
     t0 = time.time()
     table, rows = sweep.run_experiment(args.experiment, args.profile, args.seeds, args.root, None, args.workers,
                                        args.scheduler, progress=True, out=args.out, design=args.design)

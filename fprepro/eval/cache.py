@@ -5,7 +5,7 @@ Every versioned entry's file name is led by the version of the code that made it
 (:func:`fprepro.paths.versioned_name`), and each kind of entry has its own version:
 
 - ``prepared/``, ``fits/`` -- prepared floorplans (tens of MB each) and ours' per-frame fits
-  (:meth:`fprepro.eval.sweep.SetupCache._on_disk`): the kit's version, :func:`fprepro.paths.kit_version`;
+  (:meth:`fprepro.experiments.sweep.SetupCache._on_disk`): the kit's version, :func:`fprepro.paths.kit_version`;
 - ``recordings/`` -- recorded routes (:func:`fprepro.eval.recording.record_route`): the version of the
   recording code, :func:`fprepro.eval.recording.recording_version` (a recording outlives edits elsewhere);
 - ``retrieval/`` -- the encoder's training scans (:func:`fprepro.localization.dataset.build_dataset`):

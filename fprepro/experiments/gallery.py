@@ -107,7 +107,7 @@ def ftg_counts(source: str, clean_graph: nx.Graph | None = None) -> dict:
 
 def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> dict:
     # the localization harness pulls in torch and pybullet: loaded only when a row is measured
-    from fprepro.eval.user_plan import localized_route
+    from fprepro.experiments.user_plan import localized_route
     runs = localized_route(plan.source, plan.meters_per_pixel, seed, frames, encoder, env, ("tracking", "global"))
     tracked, found = runs["tracking"].summary(), runs["global"].summary()
     scale = tracked["scale_estimate"]
@@ -119,7 +119,7 @@ def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> di
 def _navigation(plan: GalleryPlan, fp, graph, seed: int, goals: int, encoder, env) -> dict:
     # the navigation harness pulls in pybullet: loaded only when a row is measured
     from fprepro.eval.navigation import metrics, run_episodes
-    from fprepro.eval.user_plan import plan_goals
+    from fprepro.experiments.user_plan import plan_goals
     name, goal_plan, env = plan_goals(plan.source, fp, graph, plan.meters_per_pixel, seed, goals, env)
     routes = goal_plan.routes
     out = {"goals": len(routes), "goals_note": goal_plan.note()}
@@ -164,7 +164,7 @@ def run_gallery(plans: list[GalleryPlan], profile: str = "quick", seed: int = 0,
         return rows
     # Dask is needed only for a distributed run
     from distributed import as_completed
-    from fprepro.eval.sweep import dask_client
+    from fprepro.experiments.sweep import dask_client
     size = {p.name: np.prod(open_floorplan(p.source).free.shape) for p in plans}
     with dask_client(scheduler, workers) as client:
         futures = {client.submit(plan_row, p, profile, seed, key=f"fprepro-gallery-{p.name}", pure=False,

@@ -137,7 +137,7 @@ def _amcl_reason(a: dict, best: str, discrepancy: dict | None) -> str:
              + f"below {best} ({a[best]} m)")
     if discrepancy is not None:
         # the discrepancy sweep's answers: loaded only when its table is passed in
-        from fprepro.eval.discrepancy import best_localization_row
+        from fprepro.experiments.discrepancy import best_localization_row
         where = [f"{axis} {v}" for axis, vals in best_localization_row(discrepancy).items()
                  for v, (row, _) in vals.items() if row == AMCL["1.0"]]
         text += ("; in the floorplan-discrepancy sweep AMCL at the true scale is the best row "

@@ -15,7 +15,7 @@ Experiments (:func:`make_tasks`):
 - ``kidnap`` -- beyond the paper: the route with the robot teleported at :data:`KIDNAP_AT_S`; frames
   until each method's error stays below 0.5 m;
 - ``discrepancy`` -- beyond the paper: localization and navigation against clutter density and the
-  as-built error of the building against its drawing (:mod:`fprepro.eval.discrepancy`; a task's
+  as-built error of the building against its drawing (:mod:`fprepro.experiments.discrepancy`; a task's
   ``discrepancy`` is its world's design point).
 
 Seeds: the episodes of seed index ``i`` use ``numpy.random.SeedSequence(root).spawn(n)[i]``
@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from fprepro.errors import FpreproError
-from fprepro.eval import discrepancy
+from fprepro.experiments import discrepancy
 from fprepro.eval.localization import PROFILE_FRAMES, TABLE2_ROWS, SceneSetup, run_method, scene_route
 from fprepro.eval.navigation import PROFILE_SCENES, TABLE3_ROWS, RouteResult, run_episodes, scene_routes, table3_row
 from fprepro.eval.recording import record_route
@@ -52,7 +52,7 @@ from fprepro.paths import REPO, cache_dir, config_hash, entry_lock, kit_version,
 from fprepro.sim.config import Environment, load_environment
 from fprepro.timing import cores
 
-from fprepro.eval.experiment_names import EXPERIMENTS
+from fprepro.experiments.experiment_names import EXPERIMENTS
 SCALES_GIVEN = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)     # the scale handed to AMCL, times the true one
 KIDNAP_AT_S = 10.0
 KIDNAP_METHODS = {"ours": ("ours", AmclConfig()), "AMCL nav2 defaults": ("amcl", AmclConfig()),
@@ -117,7 +117,7 @@ def make_tasks(experiment: str, profile: str = "quick", seeds: int = 1, root: in
                env: Environment | None = None, rows=None, design: str | None = None) -> list[EpisodeTask]:
     """Every episode of ``experiment`` (see the module docstring), seed-major, then scene, then row
     (``rows``: only these rows of the table; ``design``: the discrepancy sweep's worlds and scenes, by
-    default the profile's, :func:`fprepro.eval.discrepancy.design_points`)."""
+    default the profile's, :func:`fprepro.experiments.discrepancy.design_points`)."""
     if experiment not in EXPERIMENTS:
         raise FpreproError(f"unknown experiment {experiment!r}; use one of {', '.join(EXPERIMENTS)}")
     if profile not in ("quick", "full"):

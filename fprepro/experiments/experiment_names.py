@@ -1,4 +1,4 @@
-"""The experiments a sweep runs (:mod:`fprepro.eval.sweep`): a light module, so the command line lists them
+"""The experiments a sweep runs (:mod:`fprepro.experiments.sweep`): a light module, so the command line lists them
 without loading the simulator."""
 
 EXPERIMENTS = ("table2", "table3", "scale", "kidnap", "discrepancy")   # paper Table II, Table III; beyond the paper

@@ -1,6 +1,6 @@
 """A user's floorplan as a one-off scene: the point goals it offers and its localization route (evaluator side).
 
-``python -m fprepro run``, ``navigate --floorplan`` and the gallery (:mod:`fprepro.eval.gallery`) all make a
+``python -m fprepro run``, ``navigate --floorplan`` and the gallery (:mod:`fprepro.experiments.gallery`) all make a
 scene of a plan the kit has no catalogue entry for, the same way:
 
 - :func:`route_band` -- the geodesic length of its routes, 5-12 m as Table III's on a plan large enough,

@@ -70,11 +70,11 @@ def html_table(rows: list[list[str]]) -> str:
 
 
 def gallery_section(path: Path) -> list[str]:
-    """The gallery of plans the kit was not tuned on (notebook 11, :mod:`fprepro.eval.gallery`), if run."""
+    """The gallery of plans the kit was not tuned on (notebook 11, :mod:`fprepro.experiments.gallery`), if run."""
     if not path.exists():
         return []
     # the gallery's columns live with the gallery: loaded only when it is shown
-    from fprepro.eval.gallery import COLUMNS, average_cells, row_cells
+    from fprepro.experiments.gallery import COLUMNS, average_cells, row_cells
     table = json.loads(path.read_text())
     rows = [[t for t, _ in COLUMNS]] + [row_cells(r) for r in table["rows"]] + [average_cells(table)]
     return ["<h2>Gallery: plans the kit was not tuned on</h2>", html_table(rows),
