@@ -3,7 +3,10 @@
 Executed notebooks go to ``results/notebooks/`` (and as HTML beside them), figures to
 ``results/figures/`` (the notebooks save them there), and ``results/index.html`` shows Table II and
 Table III beside the paper's numbers with every figure (:mod:`fprepro.experiments.report`).  The profile (``quick`` or ``full``) is passed
-as the ``profile`` parameter and as ``FPREPRO_PROFILE``.
+as the ``profile`` parameter and as ``FPREPRO_PROFILE``.  The run's record (commit, date, machine, wall time,
+each notebook's time) goes to ``results/run_PROFILE.json``; a run of every notebook then writes
+``docs/results.md`` from the tables it computed and copies its block into README.md (``python -m fprepro
+report`` does the same from what ``results/`` holds).
 
 Every core busy: up to ``--jobs`` notebooks run at once (default: the machine's cores), longest expected
 first (the last run's time of each); a notebook starts only when the notebooks it reads from
@@ -71,6 +74,29 @@ def add_commands(sub) -> None:
     p.add_argument("--jobs", type=int, default=None,
                    help="notebooks run at once (default: the machine's cores)")
     p.set_defaults(func=run_reproduce)
+    r = sub.add_parser("report", help="write docs/results.md and the README's results block from results/",
+                       description="docs/results.md from the tables in results/ (headed by the run's commit, date, "
+                                   "machine, profile, seeds and wall time: results/run_PROFILE.json) and its "
+                                   "at-a-glance block copied into README.md between the results markers.")
+    r.add_argument("--profile", choices=("quick", "full"), default="quick", help="whose tables (default quick)")
+    r.add_argument("--check", action="store_true",
+                   help="write nothing; exit 1 if README's block differs from docs/results.md's")
+    r.set_defaults(func=run_report)
+
+
+def run_report(args) -> int:
+    from fprepro.experiments.report import block_of, write_results   # torch, pybullet: only for this command
+    from fprepro.paths import REPO
+    if args.check:
+        readme, docs = REPO / "README.md", REPO / "docs" / "results.md"
+        if not docs.exists():
+            raise FpreproError(f"{docs} does not exist: run python -m fprepro report")
+        same = block_of(readme.read_text(), str(readme)) == block_of(docs.read_text(), str(docs))
+        print(f"README's results block {'is' if same else 'differs from'} the one in {docs}")
+        return 0 if same else 1
+    docs, readme = write_results(args.profile)
+    print(f"written: {docs}; the block copied into {readme}")
+    return 0
 
 
 def stage_key(book: Path, profile: str, kit: str) -> str:
@@ -157,12 +183,26 @@ def run_reproduce(args) -> int:
     earlier = {Path(name).stem: v["seconds"] for name, v in stamps.items() if v.get("profile") == args.profile}
     index = write_index(args.profile, timings={**earlier, **timings})   # every notebook's last run of the profile
     wall = time.perf_counter() - start
+    record = write_record(args, wall, {**earlier, **timings}, timings, jobs, kit)
     share = (cpu_seconds() - cpu0) / max(wall * cores(), 1e-9)
     print(f"{len(timings)} notebook(s) executed, {len(books) - len(timings)} skipped as done before, in "
           f"{wall / 60:.1f} min on {jobs} at once; CPU use {100 * share:.0f} % of {cores()} cores; figures in "
           f"{results_dir('figures')}; the page: {index}")
     print(size_report())
+    print(record)
     return 0
+
+
+def write_record(args, wall: float, last: dict, executed: dict, jobs: int, kit: str) -> str:
+    """The run's record (``results/run_PROFILE.json``) and, for a run of every notebook, ``docs/results.md`` and
+    the README's block from it; one line saying what was written."""
+    from fprepro.experiments.report import run_record, write_results, write_run_record   # torch: this command only
+    record = run_record(args.profile, wall, last, executed, jobs, kit)
+    path = write_run_record(record)
+    if args.only:
+        return f"the run's record: {path} (a run of some notebooks: docs/results.md left as it is)"
+    docs, readme = write_results(args.profile, record=record)
+    return f"the run's record: {path}; its numbers: {docs}, copied into {readme}"
 
 
 def run_side_by_side(todo: list, jobs: int, out: Path, profile: str, stamps: dict, kit: str, timings: dict,

@@ -77,3 +77,46 @@ def test_the_index_page_shows_the_gallery_when_it_was_run(tmp_path):
     (tmp_path / "tables" / "gallery_quick.json").write_text(json.dumps(gallery_table([row], "quick")))
     page = write_index("quick", tmp_path).read_text()
     assert "Gallery: plans the kit was not tuned on" in page and "<td>hm3d_4</td>" in page
+
+
+def _record(**kw):
+    from fprepro.experiments.report import RunRecord
+    base = dict(profile="quick", commit="abc1234567", date="2026-12-21 10:00 UTC", machine="2 cores, Test CPU, Linux",
+                wall_s=534.0, jobs=2, notebooks={"00_overview": 8.4, "08_navigation": 114.1},
+                executed=("08_navigation",), kit="kit-a")
+    return RunRecord(**{**base, **kw})
+
+
+def test_the_results_page_says_where_its_numbers_came_from(tmp_path):
+    from fprepro.experiments.report import RESULTS_BEGIN, RESULTS_END, results_markdown
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "tables" / "table3_quick.json").write_text(json.dumps(_table3()))
+    page = results_markdown("quick", tmp_path, _record())
+    for text in ("| commit | abc1234567 |", "| machine | 2 cores, Test CPU, Linux |", "| wall time | 8.9 min (534 s), 2",
+                 "| date | 2026-12-21 10:00 UTC |", "Table III: 1", "| 08_navigation | 114 (over the 90 s budget) | yes |",
+                 "| 00_overview | 8 | done before, same kit |"):
+        assert text in page, text
+    glance = page[page.index(RESULTS_BEGIN):page.index(RESULTS_END)]
+    # the paper's SLAM, average of its three scenes: SR 1.00, SPL 0.93, SPL_first 0.76
+    assert "| SLAM | 1.00 (1.00) | 0.90 (0.93) | 0.80 (0.76) |" in glance
+    assert "| Ours, estimated pose | 1.00 | 0.90 | 0.80 |" in glance      # the kit's own row: no paper value
+    assert "table2_quick.json was not computed" in glance and "Quick profile" in glance
+
+
+def test_the_readme_gets_the_block_of_the_results_page_and_one_without_markers_is_refused(tmp_path):
+    import pytest
+    from fprepro.errors import FpreproError
+    from fprepro.experiments.report import RESULTS_BEGIN, RESULTS_END, block_of, write_results
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "tables" / "table3_quick.json").write_text(json.dumps(_table3()))
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# kit\n\nbefore\n{RESULTS_BEGIN}\nold numbers\n{RESULTS_END}\nafter\n")
+    docs, _ = write_results("quick", tmp_path, tmp_path / "docs", readme, _record())
+    text = readme.read_text()
+    assert block_of(text) == block_of(docs.read_text()) and "old numbers" not in text
+    assert text.startswith("# kit\n\nbefore\n") and text.endswith("\nafter\n")
+    bare = tmp_path / "BARE.md"
+    bare.write_text("# no markers\n")
+    with pytest.raises(FpreproError, match="no <!-- results:begin -->"):
+        write_results("quick", tmp_path, tmp_path / "docs2", bare, _record())
+    assert not (tmp_path / "docs2").exists() and bare.read_text() == "# no markers\n"   # nothing half-written
