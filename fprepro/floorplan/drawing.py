@@ -250,12 +250,11 @@ def _site(img: np.ndarray, building: tuple, wall: int, ink, rng: np.random.Gener
     sheet's edge, none touching the building."""
     h, w = img.shape[:2]
     bx0, by0, bx1, by1 = building
-    for k in range(3):
-        for top in (True, False):
-            band = (4 * wall, by0 - 4 * wall) if top else (by1 + 4 * wall, h - 4 * wall)
-            if band[1] - band[0] < 8:
-                continue
-            y = band[0] + (k + 1) * (band[1] - band[0]) / 4
+    for top in (True, False):
+        band = (4 * wall, by0 - 4 * wall) if top else (by1 + 4 * wall, h - 4 * wall)
+        lines = min(3, (band[1] - band[0]) // (5 * wall) - 1)          # contours 5 walls apart at least
+        for k in range(max(0, lines)):
+            y = band[0] + (k + 1) * (band[1] - band[0]) / (lines + 1)
             amp = 0.05 * (band[1] - band[0])                 # contours never cross
             xs = np.arange(0, w, 4, dtype=float)
             ys = y + amp * np.sin(2 * np.pi * xs / rng.uniform(0.3, 0.6) / w + rng.uniform(0, 6.3))
@@ -267,8 +266,13 @@ def _site(img: np.ndarray, building: tuple, wall: int, ink, rng: np.random.Gener
     cv2.line(img, (x, m), (x, h - 1 - m), ink, 1, cv2.LINE_AA)                       # a site line
 
 
-def _room_numbers(img: np.ndarray, rooms, wall: int, skip: tuple, rng: np.random.Generator) -> list:
-    """A room number in each room's upper left quarter (clear of the atrium ``skip``); their boxes."""
+def _overlaps(a: tuple, b: tuple) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _room_numbers(img: np.ndarray, rooms, wall: int, skip: list, rng: np.random.Generator) -> list:
+    """A room number in each room's upper left quarter (clear of the boxes ``skip``: the atrium, the doors'
+    swings); their boxes."""
     boxes = []
     floor = int(rng.integers(0, 4))
     for i, room in enumerate(rooms):
@@ -278,8 +282,7 @@ def _room_numbers(img: np.ndarray, rooms, wall: int, skip: tuple, rng: np.random
         (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
         org = (x0 + (x1 - x0) // 5, y0 + (y1 - y0) // 5 + th)
         box = (org[0], org[1] - th, org[0] + tw, org[1] + 2)
-        if box[2] >= x1 - 2 * wall or box[3] >= y1 - 2 * wall or (
-                box[0] < skip[2] and skip[0] < box[2] and box[1] < skip[3] and skip[1] < box[3]):
+        if box[2] >= x1 - 2 * wall or box[3] >= y1 - 2 * wall or any(_overlaps(box, b) for b in skip):
             continue
         cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, TEXT_INK, 1, cv2.LINE_AA)
         boxes.append(box)
@@ -335,7 +338,9 @@ def cad_sheet(plan: Floorplan, seed: int = 0) -> CadSheet:
     gap = wall - 2 * stroke
     _hatch_stair(img, stair, ink, stroke, pitch=gap + 2 * stroke)
     _site(img, building, wall, ink, rng)
-    labels = _room_numbers(img, rooms, wall, atrium, rng)
+    swings = [(g[0] - (g[3] - g[1]), g[1] - (g[2] - g[0]), g[2] + (g[3] - g[1]), g[3] + (g[2] - g[0]))
+              for g in (d["gap"] for d in doors)]                                # a door's gap and its swing
+    labels = _room_numbers(img, rooms, wall, [atrium, *swings], rng)
     _furniture(img, rooms, wall, [atrium, stair, *labels], ink, rng)
     return CadSheet(img, free, tuple(building), atrium, stair, tuple(d["gap"] for d in doors), tuple(labels),
                     stroke, gap)

@@ -17,6 +17,7 @@ from scipy import ndimage
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.cleanup import clean_floorplan
+from fprepro.floorplan.line_drawing import read_plan_file
 
 MIN_SIZE_PX = 32
 MIN_CLEARANCE_PX = 2.0
@@ -121,14 +122,19 @@ def read_gray(path: str | Path) -> np.ndarray:
     return img
 
 
-def load_floorplan(path: str | Path, threshold: float | None = None, cleanup: bool = True) -> Floorplan:
+def load_floorplan(path: str | Path, threshold: float | None = None, cleanup: bool = True,
+                   reader: str = "auto") -> Floorplan:
     """Load a user's floorplan image (any OpenCV-readable file), cleaned up by default
     (:mod:`fprepro.floorplan.cleanup`: text, dimension lines, door leaves, fixtures, hatching; the
-    report is in ``meta["cleanup"]``)."""
+    report is in ``meta["cleanup"]``); a line drawing (double-line walls; ``reader`` ``auto`` decides, or
+    ``line`` / ``solid`` force) is read by :mod:`fprepro.floorplan.line_drawing` instead."""
     name = Path(path).name
     raw = from_array(read_gray(path), name, threshold, check=False)
     if not cleanup:
         return Floorplan(validate(raw.free, name), name, {"cleanup": None})
+    lined = read_plan_file(path, reader, threshold)
+    if lined is not None:
+        return Floorplan(validate(lined[0], name), name, {"cleanup": lined[1]})
     validate(raw.free, name)                 # the clean-up measures walls: the plan must have some
     free, report = clean_floorplan(raw.free)
     return Floorplan(validate(free, name), name, {"cleanup": report})

@@ -8,7 +8,9 @@
   fields set (pixels; e.g. ``generated:7,height=187,width=310,rooms=5,outside=10``);
 - anything else -- an image file (any OpenCV-readable file, free space bright), relative to
   ``base`` when given and the file is not found as written, cleaned up for the things real plans
-  draw (:mod:`fprepro.floorplan.cleanup`); ``raw:PATH`` reads it as it is.
+  draw (:mod:`fprepro.floorplan.cleanup`), or read as a line drawing when its walls are double lines
+  (:mod:`fprepro.floorplan.line_drawing`; ``line:PATH`` / ``solid:PATH`` force either reader);
+  ``raw:PATH`` reads it as it is.
 
 A file that exists wins over a map name, so a user's ``hm3d_1`` file is read as a file.
 """
@@ -49,13 +51,25 @@ def _generated_args(arg: str) -> tuple[int, dict]:
 RAW = "raw:"        # a source prefix: the image file as it is, without the clean-up
 
 
+READER_PREFIXES = {"line:": "line", "solid:": "solid"}     # an image file read by the reader named
+
+
+def source_file(source: str) -> str:
+    """``source`` without its ``raw:`` / ``line:`` / ``solid:`` prefix."""
+    for prefix in (RAW, *READER_PREFIXES):
+        if str(source).startswith(prefix):
+            return str(source)[len(prefix):]
+    return str(source)
+
+
 def open_floorplan(source: str, threshold: float | None = None, base: Path | str | None = None) -> Floorplan:
     """The floorplan ``source`` names (see the module docstring); ``threshold`` applies to image files only."""
     source = str(source)
     cleanup = not source.startswith(RAW)
-    source = source[len(RAW):] if not cleanup else source
+    reader = next((r for p, r in READER_PREFIXES.items() if source.startswith(p)), "auto")
+    source = source_file(source)
     if Path(source).exists():
-        return load_floorplan(source, threshold, cleanup)
+        return load_floorplan(source, threshold, cleanup, reader)
     kind, _, arg = source.partition(":")
     name = arg if kind == "hm3d" and arg else source
     if name in HM3D_SCENES or (kind == "generated" and arg):
@@ -66,8 +80,8 @@ def open_floorplan(source: str, threshold: float | None = None, base: Path | str
             return generated_plans([seed], **overrides)[0]
         return load_hm3d(name)
     if base is not None and (Path(base) / source).exists():
-        return load_floorplan(Path(base) / source, threshold, cleanup)
-    return load_floorplan(source, threshold, cleanup)
+        return load_floorplan(Path(base) / source, threshold, cleanup, reader)
+    return load_floorplan(source, threshold, cleanup, reader)
 
 
 def add_world_arguments(parser, scene_help: str, generated: str) -> None:
