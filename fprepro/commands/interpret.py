@@ -7,6 +7,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import cv2
 import networkx as nx
 import numpy as np
 
@@ -29,6 +30,10 @@ def add_commands(sub) -> None:
     p.add_argument("--no-cleanup", dest="cleanup", action="store_false",
                    help="read an image file as it is (default: remove text, dimension lines and door leaves, fill "
                         "fixtures and hatching; fprepro.floorplan.cleanup)")
+    p.add_argument("--reader", choices=("auto", "solid", "line"), default="auto",
+                   help="how an image file is read: solid walls (fprepro.floorplan.cleanup), line drawings with "
+                        "double-line walls (fprepro.floorplan.line_drawing), or auto (default: by its paired-stroke "
+                        "share)")
     p.add_argument("--prune-radius", type=float, default=None, metavar="R",
                    help="merge FTG vertices closer than R pixels (default: 3%% of the larger image side)")
     p.add_argument("--beams", type=int, default=360, metavar="N", help="beams per virtual scan (default 360)")
@@ -50,7 +55,10 @@ def _write_outputs(result, folder: Path) -> None:
 def run_interpret(args) -> int:
     if args.beams < 8:
         raise FpreproError(f"--beams must be at least 8, got {args.beams}")
-    plan = open_floorplan(args.image if args.cleanup else RAW + args.image, args.threshold)
+    if not args.cleanup and args.reader != "auto":
+        raise FpreproError("--no-cleanup reads the image as it is; it takes no --reader")
+    prefix = RAW if not args.cleanup else ("" if args.reader == "auto" else f"{args.reader}:")
+    plan = open_floorplan(prefix + args.image, args.threshold)
     result = interpret(plan, InterpreterConfig(prune_radius=args.prune_radius, beams=args.beams))
     if result.graph.number_of_nodes() == 0:
         raise FpreproError(f"{args.image}: the plan gave no FTG nodes; check the image or --threshold")
@@ -67,7 +75,12 @@ def run_interpret(args) -> int:
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     g = result.graph
+    respect = ""
+    if Path(args.image).is_file():
+        from fprepro.floorplan.wall_respect import wall_respect
+        w = wall_respect(cv2.imread(args.image, cv2.IMREAD_COLOR), g)
+        respect = f", {w.crossing}/{w.edges} edges ({100 * w.crossing_share:.1f} %) through the drawing's walls"
     print(f"{plan.name}: {plan.shape[1]}x{plan.shape[0]} px, GVD {int(result.ftg.gvd.sum())} px, "
           f"FTG {g.number_of_nodes()} nodes, {g.number_of_edges()} edges, "
-          f"{nx.number_connected_components(g)} component(s), {args.beams}-beam scans -> {out}")
+          f"{nx.number_connected_components(g)} component(s){respect}, {args.beams}-beam scans -> {out}")
     return 0
