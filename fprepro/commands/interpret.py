@@ -15,6 +15,7 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.figures import save_ftg_figure
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
 from fprepro.floorplan.sources import RAW, SOURCE_HELP, open_floorplan
+from fprepro.floorplan.wall_respect import wall_respect
 
 
 def add_commands(sub) -> None:
@@ -77,7 +78,6 @@ def run_interpret(args) -> int:
     g = result.graph
     respect = ""
     if Path(args.image).is_file():
-        from fprepro.floorplan.wall_respect import wall_respect
         w = wall_respect(cv2.imread(args.image, cv2.IMREAD_COLOR), g)
         respect = f", {w.crossing}/{w.edges} edges ({100 * w.crossing_share:.1f} %) through the drawing's walls"
     print(f"{plan.name}: {plan.shape[1]}x{plan.shape[0]} px, GVD {int(result.ftg.gvd.sum())} px, "
