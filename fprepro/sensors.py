@@ -85,6 +85,7 @@ class PerceptionSpec:
     boundary_far_window: float = 0.12          # m: the far cluster of the kit's estimator (perception.boundary)
     occupied_decay: float = 0.0                # log-odds per frame off every occupied cell, with noisy odometry only
     scan_matching: bool = False                # kit: the odometry pose aligned with the map, noisy odometry only
+    map_frame: str = "odometry"                # the map's frame: "odometry" (paper III-B) or "localized" (kit, noisy odometry only)
     kernel: str = "numba"                      # the map's and the outer boundary's kernels: numba, or the numpy reference
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fprepro.errors import FpreproError
-from fprepro.navigation.mppi import OFF_GRID_DISTANCE, Mppi, MppiConfig, ObstacleField, rollout
+from fprepro.navigation.mppi import OFF_GRID_DISTANCE, Mppi, MppiConfig, ObstacleField, rollout, smoothed
 
 CELL = 0.05
 
@@ -126,7 +126,7 @@ def test_same_seed_same_commands_different_seed_differs():
 
 @pytest.mark.parametrize("field, value", [("samples", 0), ("horizon", 0), ("dt", 0.0), ("temperature", 0.0),
                                           ("noise_v", -0.1), ("noise_w", -1.0), ("v_min", 1.0), ("w_max", 0.0),
-                                          ("robot_radius", 0.0), ("dt", float("nan"))])
+                                          ("robot_radius", 0.0), ("dt", float("nan")), ("smoothing", "sg")])
 def test_bad_config_raises_one_line(field, value):
     with pytest.raises(FpreproError) as err:
         MppiConfig(**{field: value})
@@ -166,3 +166,28 @@ def test_compiled_and_numpy_drive_round_the_box_alike():
             for k in ("numba", "numpy")]
     np.testing.assert_allclose(runs[0][:150], runs[1][:150], atol=1e-6)
     assert all(np.hypot(*(r[-1, :2] - goal)) < 0.3 and field.distance(r[:, :2]).min() >= 0.2 for r in runs)
+
+
+def test_savitzky_golay_smoothing_lowers_the_rotation_of_a_noisy_sequence_and_keeps_a_ramp():
+    """A turn rate of 0.2 rad/s with +-0.5 rad/s of chatter: smoothed, far less rotation (sum |omega| dt) and
+    far less change from step to step; a ramp with its own past passes unchanged away from the padded end."""
+    t = np.arange(25)
+    noisy = np.c_[np.full(25, 0.4), 0.2 + 0.5 * (-1.0) ** t]
+    out = smoothed(noisy, noisy[:4])
+    assert np.abs(out[:, 1]).sum() < 0.6 * np.abs(noisy[:, 1]).sum()
+    assert np.abs(np.diff(out[:, 1])).sum() < 0.2 * np.abs(np.diff(noisy[:, 1])).sum()
+    np.testing.assert_allclose(out[:, 0], 0.4)
+    ramp = np.c_[0.1 + 0.01 * np.arange(-4, 25), -0.3 + 0.02 * np.arange(-4, 25)]
+    np.testing.assert_allclose(smoothed(ramp[4:], ramp[:4])[:-4], ramp[4:-4], atol=1e-12)
+
+
+def test_smoothing_drives_to_the_goal_with_less_turning():
+    """The same seeded drive round the box: with savitzky-golay it still gets there, turning less per step."""
+    goal = np.array([4.0, 0.0])
+    turns = {}
+    for smoothing in ("none", "savitzky-golay"):
+        mppi = Mppi(MppiConfig(smoothing=smoothing), np.random.default_rng(2))
+        poses = simulate(mppi, np.array([[0.0, 0.0], goal]), box_field(), goal, steps=400, tol=0.3)
+        assert np.hypot(*(poses[-1, :2] - goal)) < 0.3, (smoothing, poses[-1])
+        turns[smoothing] = np.abs(np.diff(poses[:, 2])).mean()
+    assert turns["savitzky-golay"] < 0.8 * turns["none"], turns

@@ -1,4 +1,5 @@
-"""Figures of paper III-C.3 and IV-B.2: Fig. 11 (trajectories over the plan), particle clouds, scale tracks.
+"""Figures of paper III-C.3 and IV-B.2: Fig. 11 (trajectories over the plan), particle clouds, scale tracks;
+and of the whole scaleless robot on one navigation route (:func:`draw_estimated_pose_route`).
 
 Evaluator side: every figure here draws the true trajectory beside the estimates, so it lives in ``eval``.
 Trajectories are drawn in floorplan pixels (x = column, y = row), as every method reports them.
@@ -13,6 +14,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
+from fprepro.errors import FpreproError
 from fprepro.eval.localization import Episode
 from fprepro.eval.recording import Recording
 from fprepro.floorplan.sources import open_floorplan
@@ -199,3 +201,56 @@ def draw_scale_uncertainty(ep: Episode, title: str = ""):
         span = max(1.0, 1.5 * float(np.max(np.abs(err[settled]) + rel[settled])))
         ax.set_ylim(-span, span)
     return _over_time(fig, ax, "scale error (%)", title)
+
+
+def draw_estimated_pose_route(free: np.ndarray, route, start_px, goal_px, title: str = "",
+                              overlays: tuple[EvaluatorOverlay, ...] = ()):
+    """What the robot did on one ``--pose estimated`` route (a :class:`fprepro.eval.navigation.RouteResult`
+    with its :class:`~fprepro.eval.navigation.EstimatedPoseTrace`), four panels: (a) the true and the
+    estimated trajectories over the plan, start (circle) and goal (star), the frame of the largest pose error
+    marked; (b) the pose error against time; (c) the egocentric map at that frame, in its own frame (metres);
+    (d) that map's occupied cells over the building, placed by the robot's estimate (red) and by the truth
+    (blue): where they part, the pose was off; where even the blue smears the walls, the map itself is."""
+    trace = route.estimated
+    if trace is None:
+        raise FpreproError("this route has no estimated-pose trace (it ran with the true pose)")
+    truth, est, k = route.trajectory_px, trace.pose_px[:, :2], trace.worst_frame
+    fig, axes = plt.subplots(1, 4, figsize=(20, 5.4))
+    ax = axes[0]
+    plan_view(ax, free, np.vstack([truth, np.asarray([start_px, goal_px], float)]), 40.0, overlays)
+    ax.plot(*truth.T, "k-", lw=2, label="true")
+    ax.plot(*est.T, "-", color="tab:red", lw=1.3, label="estimated (the robot's)")
+    ax.plot(*np.asarray(start_px, float), "ko", ms=8)
+    ax.plot(*np.asarray(goal_px, float), "k*", ms=14)
+    if k >= 0:
+        ax.plot(*truth[k], "o", mfc="none", mec="tab:orange", ms=14, mew=2, label="largest pose error")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"(a) {'reached' if route.success else 'missed'}: trajectories over the plan")
+    ax = axes[1]
+    t = np.arange(len(trace.error_m)) * trace.period_s
+    ax.plot(t, trace.error_m, "-", color="tab:red", label="position error")
+    ax.axhline(0.3, color="0.5", ls=":", label="0.3 m")
+    _over_time(fig, ax, "pose error (m)", "(b) the robot's pose error")
+    if k < 0 or trace.worst_map is None:
+        return fig
+    flat = trace.worst_map
+    ax = axes[2]
+    h, w = flat.state.shape
+    ax.imshow(flat.state, cmap="gray_r", origin="lower", vmin=0, vmax=2.5,
+              extent=(flat.origin[0], flat.origin[0] + w * flat.cell, flat.origin[1], flat.origin[1] + h * flat.cell))
+    ax.set_aspect("equal")
+    ax.set_title(f"(c) egocentric map at t = {k * trace.period_s:.1f} s (error {trace.error_m[k]:.2f} m)")
+    ax = axes[3]
+    rows, cols = np.nonzero(flat.occupied)
+    cells = flat.cell_to_odom(np.c_[cols, rows] + 0.5)
+    by_est, by_true = trace.worst_to_fp_estimated.apply(cells), trace.worst_to_fp_true.apply(cells)
+    plan_view(ax, free, truth[k][None], 0.5 * w * flat.cell * trace.worst_to_fp_true.scale, overlays)   # the map's extent
+    ax.plot(*by_true.T, ".", color="tab:blue", ms=1.5, alpha=0.6, label="placed by the truth")
+    ax.plot(*by_est.T, ".", color="tab:red", ms=1.5, alpha=0.6, label="placed by the estimate")
+    ax.plot(*truth[k], "ko", ms=7)
+    ax.plot(*est[k], "o", color="tab:red", ms=7)
+    ax.legend(loc="upper left", fontsize=8, markerscale=4)
+    ax.set_title("(d) that map over the building")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

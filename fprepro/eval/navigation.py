@@ -41,7 +41,7 @@ from skimage.graph import MCP_Geometric
 from fprepro.errors import FpreproError
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
 from fprepro.floorplan.sources import open_floorplan
-from fprepro.geometry import Pose2D, odometry_to_floorplan, relative_pose
+from fprepro.geometry import Pose2D, Similarity2D, odometry_to_floorplan, relative_pose, wrap_angle
 from fprepro.localization.encoder import load_encoder
 from fprepro.localization.localizer import PreparedFloorplan, ScalelessLocalizer
 from fprepro.navigation.agent import NavigationAgent
@@ -67,10 +67,38 @@ class RouteResult:
     spl: float
     trajectory_px: np.ndarray
     replans: list = field(default_factory=list)     # (t, global path in true floorplan px) whenever a plan was made
+    turn_deg_per_frame: float = 0.0                 # mean |heading change| per frame (true heading, degrees)
+    recoveries: int = 0                             # stall recoveries (back up, block the edge, replan) on this route
+    estimated: EstimatedPoseTrace | None = None     # estimated pose source only: what the robot believed, per frame
 
     def summary(self) -> dict:
-        return {"success": self.success, "path_m": round(self.path_m, 3), "shortest_m": round(self.shortest_m, 3),
-                "spl": round(self.spl, 4), "time_s": round(self.time_s, 1)}
+        out = {"success": self.success, "path_m": round(self.path_m, 3), "shortest_m": round(self.shortest_m, 3),
+               "spl": round(self.spl, 4), "time_s": round(self.time_s, 1),
+               "turn_deg_per_frame": round(self.turn_deg_per_frame, 3), "recoveries": self.recoveries}
+        if self.estimated is not None:
+            out["pose_error_max_m"] = self.estimated.max_error_m
+        return out
+
+
+@dataclass
+class EstimatedPoseTrace:
+    """For ``--pose estimated``: the robot's own pose per frame (floorplan px, NaN before it has a scale), its
+    error against the truth (m), and the egocentric map at the frame of the largest error with the maps
+    from its frame into the floorplan by the robot's estimate and by the truth (evaluator side, for figures)."""
+
+    pose_px: np.ndarray                             # (n, 3) x, y, theta
+    error_m: np.ndarray                             # (n,) position error, NaN before a scale estimate
+    period_s: float = 0.1                           # s between frames
+    worst_frame: int = -1
+    worst_map: object = None                        # fprepro.perception.occupancy.FlatMap of that frame
+    worst_to_fp_estimated: Similarity2D | None = None
+    worst_to_fp_true: Similarity2D | None = None
+
+    @property
+    def max_error_m(self) -> float | None:
+        """The largest position error (m; None: no frame had a scale estimate)."""
+        e = self.error_m[np.isfinite(self.error_m)]
+        return round(float(e.max()), 3) if len(e) else None
 
 
 def spl(results: list[RouteResult]) -> float:
@@ -148,6 +176,7 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
     agent.reset_route()
     budget = BUDGET_FACTOR * shortest / agent.mppi.config.v_max + BUDGET_MARGIN_S
     prev, t, driven, success, traj, replans = sim.robot.pose, 0.0, 0.0, False, [], []
+    turned, recoveries, trace = 0.0, agent.recoveries, _Trace(sim.period) if localizer is not None else None
     for k in range(int(np.ceil(budget / sim.period))):
         if step_times is not None:
             step_times.append(time.perf_counter())
@@ -161,6 +190,8 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
         else:
             est = localizer.step(result.outer_boundary, obs.odometry)
             pose_px, ppm = est.pose, est.pixels_per_meter
+            perception.localize(pose_px, ppm)             # map_frame localized: the next frames placed through it
+            trace.add(result, est, true, sim, mpp)
         plans = agent.plans
         v, w, arrived = agent.step(t, result, obs.cloud, pose_px, ppm, goal_px)
         traj.append(tuple(sim.world.frame.to_floorplan_px(true.xy)))
@@ -173,9 +204,38 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
         sim.command(v, w)
         nxt = sim.robot.pose
         driven += float(np.hypot(nxt.x - true.x, nxt.y - true.y))
+        turned += abs(float(wrap_angle(nxt.theta - true.theta)))
         prev, t = true, t + sim.period
     score = success * shortest / max(driven, shortest)
-    return RouteResult(success, driven, shortest, t, score, np.array(traj), replans)
+    return RouteResult(success, driven, shortest, t, score, np.array(traj), replans,
+                       float(np.degrees(turned) / max(len(traj), 1)), agent.recoveries - recoveries,
+                       None if trace is None else trace.done())
+
+
+class _Trace:
+    """Collects :class:`EstimatedPoseTrace` frame by frame (keeps only the worst frame's map)."""
+
+    def __init__(self, period_s: float):
+        self.period_s, self.poses, self.errors, self.worst = period_s, [], [], (-np.inf, -1, None, None, None)
+
+    def add(self, result, est, true: Pose2D, sim, mpp: float) -> None:
+        if est.pixels_per_meter is None:
+            self.poses.append((np.nan, np.nan, np.nan))
+            self.errors.append(np.nan)
+            return
+        p = est.pose
+        self.poses.append((p.x, p.y, p.theta))
+        err = float(np.hypot(*(sim.world.frame.to_world_m(np.array([p.x, p.y])) - true.xy)))
+        self.errors.append(err)
+        if err > self.worst[0]:
+            to_true = odometry_to_floorplan(result.odom, sim.world.frame.pose_to_floorplan_px(true), 1.0 / mpp)
+            to_est = odometry_to_floorplan(result.odom, p, est.pixels_per_meter)
+            self.worst = (err, len(self.errors) - 1, result.flat, to_est, to_true)
+
+    def done(self) -> EstimatedPoseTrace:
+        _, k, flat, to_est, to_true = self.worst
+        return EstimatedPoseTrace(np.array(self.poses, float).reshape(-1, 3), np.array(self.errors, float),
+                                  self.period_s, k, flat, to_est, to_true)
 
 
 def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Environment | None = None,

@@ -66,7 +66,7 @@ from fprepro.navigation.grid import GridPlanner, OccupancyGrid2D, inflate, local
 from fprepro.navigation.mppi import Mppi, MppiConfig, ObstacleField
 from fprepro.navigation.planner import WeightedGraphPlanner
 from fprepro.perception.occupancy import to_odom
-from fprepro.perception.pipeline import PerceptionResult
+from fprepro.perception.pipeline import PerceptionResult, jump_at
 from fprepro.sensors import NavigationSpec, PointCloud
 
 METHODS = ("ours", "fp-nodes", "fp-grid", "slam")
@@ -369,9 +369,7 @@ class NavigationAgent:
         """``pose_gate``: the map taken last frame while the new one moves the robot or a point 2 m ahead of it
         by more than ``POSE_JUMP_M`` (for at most ``POSE_JUMP_FRAMES`` frames in a row), else the new one."""
         if self._to_fp is not None and self._held < POSE_JUMP_FRAMES:
-            probe = np.array([[odom.x, odom.y], [odom.x + 2.0 * np.cos(odom.theta), odom.y + 2.0 * np.sin(odom.theta)]])
-            jump_m = np.hypot(*(to_fp.apply(probe) - self._to_fp.apply(probe)).T).max() / to_fp.scale
-            if jump_m > POSE_JUMP_M:
+            if jump_at(to_fp, self._to_fp, odom) / to_fp.scale > POSE_JUMP_M:
                 self._held += 1
                 return self._to_fp
         self._to_fp, self._held = to_fp, 0

@@ -42,6 +42,15 @@ One :meth:`Mppi.command` call (Williams et al., "Information theoretic MPC", 201
 5. **Command** ``u_0`` (clipped), then **warm start**: shift ``u`` by one step (the last step is
    repeated) for the next call.
 
+Smoothing (``smoothing``, kit; nav2's MPPI does the same): ``"savitzky-golay"`` passes the updated
+sequence ``u``, with the last ``SG_WINDOW // 2`` commands sent before it, through a Savitzky-Golay filter
+(a least-squares polynomial of order ``SG_ORDER`` over a window of ``SG_WINDOW`` steps, per control;
+the end is padded with the last step) before step 5 (:func:`smoothed`).  The sampled noise makes the
+weighted update jagged from step to step; the robot then turns left and right from frame to frame
+(chatter), which costs time and, with the robot's own odometry, is rotation the odometry gets wrong
+(its heading noise grows with the rotation, alpha1).  A polynomial of degree <= ``SG_ORDER`` passes
+unchanged.  ``"none"`` (the default, as [24]): the sequence as updated.
+
 Everything is vectorised over the samples (``kernel = "numpy"``, the reference) or scored in one compiled
 pass (``kernel = "numba"``, the default: :mod:`fprepro.navigation.mppi_kernels`); no global state, every draw comes from the
 ``numpy.random.Generator`` given to :class:`Mppi`.  Units: metres, seconds, radians.
@@ -52,6 +61,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
+from scipy.signal import savgol_coeffs
 from scipy.spatial import cKDTree
 
 from fprepro.errors import FpreproError
@@ -61,6 +71,8 @@ from fprepro.navigation.mppi_kernels import candidate_points, rollout_costs
 OFF_GRID_DISTANCE = 10.0        # metres: the clearance of a point off the obstacle grid (treated as far)
 PATH_SPACING = 0.05             # metres between the points of the densified global path
 HEADING_NEAR_M = 0.3            # metres: within this of the lookahead point the heading term is 0
+SMOOTHINGS = ("none", "savitzky-golay")
+SG_WINDOW, SG_ORDER = 9, 2      # smoothing savitzky-golay: steps per window, polynomial order (nav2's window)
 
 
 @dataclass(frozen=True)
@@ -86,6 +98,7 @@ class MppiConfig:
     robot_radius: float = 0.2       # m
     lookahead_m: float = 1.0        # m along the path ahead of the pose's nearest path point
     kernel: str = "numba"           # the rollout scores: numba (fprepro.navigation.mppi_kernels) or the numpy reference
+    smoothing: str = "none"         # the control sequence after each update: "none" ([24]) or "savitzky-golay" (kit)
 
     def __post_init__(self):
         checks = [
@@ -108,6 +121,9 @@ class MppiConfig:
             ("lookahead_m", self.lookahead_m >= 0, ">= 0 m"),
         ]
         check_kernel(self.kernel, "MPPI (robot.toml [mppi])")
+        if self.smoothing not in SMOOTHINGS:
+            raise FpreproError(f"MppiConfig.smoothing = {self.smoothing!r} is not allowed; it must be "
+                               f"{' or '.join(SMOOTHINGS)}.")
         for name, ok, allowed in checks:
             value = getattr(self, name)
             if not np.isfinite(value) or not ok:
@@ -225,6 +241,21 @@ class _PathIndex:
         return np.array([np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])])
 
 
+def smoothed(controls: np.ndarray, history: np.ndarray, window: int = SG_WINDOW, order: int = SG_ORDER) -> np.ndarray:
+    """``controls`` ``(T, d)`` through a Savitzky-Golay filter along time, each column alone; ``history``
+    ``(h, d)``: the controls sent just before (oldest first), the window's past where it reaches before step 0;
+    steps beyond the end repeat the last.  Least squares on a centred window, as one correlation with
+    ``scipy.signal.savgol_coeffs``."""
+    u = np.asarray(controls, float)
+    half = window // 2
+    past = np.asarray(history, float).reshape(-1, u.shape[1])[-half:]
+    past = np.vstack([np.repeat(u[:1] if not len(past) else past[:1], half - len(past), axis=0), past])
+    padded = np.vstack([past, u, np.repeat(u[-1:], half, axis=0)])
+    c = savgol_coeffs(window, order, use="dot")
+    idx = np.arange(len(u))[:, None] + np.arange(window)[None, :]
+    return np.einsum("tw,twd->td", np.broadcast_to(c, idx.shape), padded[idx])
+
+
 def _heading_error(states: np.ndarray, target: np.ndarray, near: float = HEADING_NEAR_M) -> np.ndarray:
     """``|theta - bearing to target|`` (rad, in [0, pi]) per state ``(..., 3)``; 0 within ``near`` m of the
     target, where the bearing is meaningless."""
@@ -245,6 +276,7 @@ class Mppi:
     def reset(self) -> None:
         """Forget the nominal sequence (all zeros: standing still) and the last rollouts."""
         self.nominal = np.zeros((self.config.horizon, 2))
+        self.sent = np.zeros((0, 2))            # the last commands sent (smoothing's history), oldest first
         self.last_rollouts = np.empty((0, self.config.horizon + 1, 3))
         self.last_weights = np.empty(0)
         self.last_costs = np.empty(0)
@@ -260,6 +292,9 @@ class Mppi:
         weights = np.exp(-(costs - costs.min()) / cfg.temperature)
         weights /= weights.sum()
         self.nominal = self._clip(self.nominal + np.tensordot(weights, eps, axes=1))
+        if cfg.smoothing == "savitzky-golay":
+            self.nominal = self._clip(smoothed(self.nominal, self.sent))
+            self.sent = np.vstack([self.sent, self.nominal[:1]])[-(SG_WINDOW // 2):]
         self.last_rollouts, self.last_weights, self.last_costs = states, weights, costs
         v, w = self.nominal[0]
         self.nominal = np.vstack([self.nominal[1:], self.nominal[-1:]])
