@@ -115,6 +115,10 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
                                   for i, r in enumerate(results)}, routes[0][0], routes[-1][1])
     fig.savefig(folder / "navigation.png", dpi=90)
     plt.close(fig)
+    worst = max(range(len(results)), key=lambda i: (not results[i].success, results[i].estimated.max_error_m or 0.0))
+    lf.draw_estimated_pose_route(plan.free, results[worst], *routes[worst], f"goal {worst + 1}").savefig(
+        folder / "estimated_pose.png", dpi=80)
+    plt.close("all")
     summary = {"floorplan": str(floorplan), "nodes": it.graph.number_of_nodes(), "ate_m": loc["ate_m"],
                "rpe_m": loc["rpe_m"], "scale_estimate": loc["scale_estimate"], "scale_true": scale,
                "sr": nav["sr"], "spl": nav["spl"], **goal_plan.summary(), "routes": nav["routes"],
@@ -129,7 +133,8 @@ def _report(s: dict) -> str:
                    for k, v in s.items() if k != "routes")
     figs = "".join(f"<figure><img src='{f}.png' alt='{f}'><figcaption>{c}</figcaption></figure>" for f, c in (
         ("ftg", "the Floorplan Topology Graph (III-A)"), ("localization", "the route, true and estimated (III-C)"),
-        ("scale", "the robot's scale estimate against the truth"), ("navigation", "the goals navigated (III-E)")))
+        ("scale", "the robot's scale estimate against the truth"), ("navigation", "the goals navigated (III-E)"),
+        ("estimated_pose", "the worst goal: true and estimated trajectories, pose error, the egocentric map at its worst frame")))
     return ("<!doctype html><html><head><meta charset='utf-8'><title>fprepro run</title><style>"
             "body{font-family:sans-serif;max-width:1300px;margin:2em auto}td,th{border:1px solid #bbb;padding:3px 8px;"
             "text-align:left}table{border-collapse:collapse}img{max-width:620px}figure{display:inline-block}</style>"

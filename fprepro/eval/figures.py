@@ -208,7 +208,8 @@ def draw_estimated_pose_route(free: np.ndarray, route, start_px, goal_px, title:
     """What the robot did on one ``--pose estimated`` route (a :class:`fprepro.eval.navigation.RouteResult`
     with its :class:`~fprepro.eval.navigation.EstimatedPoseTrace`), four panels: (a) the true and the
     estimated trajectories over the plan, start (circle) and goal (star), the frame of the largest pose error
-    marked; (b) the pose error against time; (c) the egocentric map at that frame, in its own frame (metres);
+    marked; (b) the pose error against time, with the estimate's heading error and the raw odometry's
+    heading drift; (c) the egocentric map at that frame, in its own frame (metres);
     (d) that map's occupied cells over the building, placed by the robot's estimate (red) and by the truth
     (blue): where they part, the pose was off; where even the blue smears the walls, the map itself is."""
     trace = route.estimated
@@ -230,7 +231,13 @@ def draw_estimated_pose_route(free: np.ndarray, route, start_px, goal_px, title:
     t = np.arange(len(trace.error_m)) * trace.period_s
     ax.plot(t, trace.error_m, "-", color="tab:red", label="position error")
     ax.axhline(0.3, color="0.5", ls=":", label="0.3 m")
-    _over_time(fig, ax, "pose error (m)", "(b) the robot's pose error")
+    _over_time(fig, ax, "pose error (m)", "(b) the robot's pose error; headings (right)")
+    if trace.heading_error_deg is not None:
+        right = ax.twinx()
+        right.plot(t, np.abs(trace.heading_error_deg), "-", color="tab:purple", lw=0.8, label="|heading error|")
+        right.plot(t, np.abs(trace.odometry_drift_deg), "--", color="tab:green", lw=0.8, label="|odometry drift|")
+        right.set_ylabel("degrees")
+        right.legend(loc="upper right", fontsize=8)
     if k < 0 or trace.worst_map is None:
         return fig
     flat = trace.worst_map

@@ -89,6 +89,8 @@ class EstimatedPoseTrace:
     pose_px: np.ndarray                             # (n, 3) x, y, theta
     error_m: np.ndarray                             # (n,) position error, NaN before a scale estimate
     period_s: float = 0.1                           # s between frames
+    heading_error_deg: np.ndarray | None = None     # (n,) the estimate's heading error, NaN before a scale estimate
+    odometry_drift_deg: np.ndarray | None = None    # (n,) the raw odometry's heading drift since the route's start
     worst_frame: int = -1
     worst_map: object = None                        # fprepro.perception.occupancy.FlatMap of that frame
     worst_to_fp_estimated: Similarity2D | None = None
@@ -191,7 +193,7 @@ def run_route(sim, agent: NavigationAgent, env: Environment, start_px, goal_px, 
             est = localizer.step(result.outer_boundary, obs.odometry)
             pose_px, ppm = est.pose, est.pixels_per_meter
             perception.localize(pose_px, ppm)             # map_frame localized: the next frames placed through it
-            trace.add(result, est, true, sim, mpp)
+            trace.add(result, est, true, sim, mpp, perception.odom)
         plans = agent.plans
         v, w, arrived = agent.step(t, result, obs.cloud, pose_px, ppm, goal_px)
         traj.append(tuple(sim.world.frame.to_floorplan_px(true.xy)))
@@ -217,16 +219,22 @@ class _Trace:
 
     def __init__(self, period_s: float):
         self.period_s, self.poses, self.errors, self.worst = period_s, [], [], (-np.inf, -1, None, None, None)
+        self.headings, self.drifts, self.first = [], [], None
 
-    def add(self, result, est, true: Pose2D, sim, mpp: float) -> None:
+    def add(self, result, est, true: Pose2D, sim, mpp: float, odom: Pose2D) -> None:
+        if self.first is None:
+            self.first = odom.theta - true.theta
+        self.drifts.append(float(np.degrees(wrap_angle(odom.theta - true.theta - self.first))))
         if est.pixels_per_meter is None:
             self.poses.append((np.nan, np.nan, np.nan))
             self.errors.append(np.nan)
+            self.headings.append(np.nan)
             return
         p = est.pose
         self.poses.append((p.x, p.y, p.theta))
         err = float(np.hypot(*(sim.world.frame.to_world_m(np.array([p.x, p.y])) - true.xy)))
         self.errors.append(err)
+        self.headings.append(float(np.degrees(wrap_angle(p.theta - sim.world.frame.pose_to_floorplan_px(true).theta))))
         if err > self.worst[0]:
             to_true = odometry_to_floorplan(result.odom, sim.world.frame.pose_to_floorplan_px(true), 1.0 / mpp)
             to_est = odometry_to_floorplan(result.odom, p, est.pixels_per_meter)
@@ -235,7 +243,8 @@ class _Trace:
     def done(self) -> EstimatedPoseTrace:
         _, k, flat, to_est, to_true = self.worst
         return EstimatedPoseTrace(np.array(self.poses, float).reshape(-1, 3), np.array(self.errors, float),
-                                  self.period_s, k, flat, to_est, to_true)
+                                  self.period_s, np.array(self.headings, float), np.array(self.drifts, float),
+                                  k, flat, to_est, to_true)
 
 
 def run_episodes(scene: str, method: str, routes: list, seed: int = 0, env: Environment | None = None,
