@@ -41,8 +41,6 @@ def test_a_swing_arc_leaves_its_doorway_open(sheet):
             assert free[cy - 2:cy + 3, cx - 2:cx + 3].all(), f"door {x0, y0, x1, y1} closed"
 
 
-@pytest.mark.xfail(strict=True, reason="one of 11 room numbers on this sheet stays as an obstacle (53 % of its floor "
-                   "free): text touching other ink is not an isolated component; open, see issue 33's report")
 def test_a_room_number_leaves_no_obstacle(sheet):
     c, free = sheet
     for x0, y0, x1, y1 in c.labels:
@@ -83,13 +81,17 @@ def test_the_auto_choice_keeps_solid_plans_on_the_present_reader(tmp_path):
     assert not hasattr(open_floorplan(f"solid:{cad}").meta["cleanup"], "reader")
 
 
-def test_targets_on_a_cad_sheet(sheet):
-    c, free = sheet
+@pytest.mark.parametrize("seed", [6001, 6002, 6003, 6004])
+def test_targets_on_a_cad_sheet(seed):
+    """Issue 33's targets: at most 2 % of FTG edges through the drawing's walls, the largest free region at
+    least 95 % of the building's floor."""
+    c = cad_sheet(cad_plans([seed])[0], seed)
+    free = read_line_drawing(c.image)[0]
     g = interpret(Floorplan(free)).graph
     respect = wall_respect(c.image, g)
     labels, n = ndimage.label(free)
     largest = np.bincount(labels.ravel())[1:].max()
     print(f"edges through walls {respect.crossing}/{respect.edges}; largest free region "
           f"{largest / c.free.sum():.3f} of the building's free area")
-    assert respect.crossing_share <= 0.02 + 0.05      # measured 0.05 on this sheet (target 0.02; see the report)
+    assert respect.crossing_share <= 0.02
     assert largest >= 0.95 * c.free.sum()

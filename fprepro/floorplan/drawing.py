@@ -11,12 +11,14 @@ closed off.
 
 :func:`cad_sheet` draws the same kind of plan as an architect's CAD export instead (issue 33): every wall
 as its two outlines, 1-2 px anti-aliased strokes 2-5 px apart in grey or coloured ink on white, no solid
-band anywhere; room numbers; door leaves with solid swing arcs; a hatched stair (treads closer than the
+band anywhere; room numbers clear of other ink; door leaves (three to four walls long, as a 0.9 m door is in
+0.2-0.3 m walls) with solid swing arcs; a hatched stair (treads closer than the
 wall's two lines are apart); an atrium (a square closed by walls, with no door, "open to below" crossed by
-its diagonals); furniture outlines; and a site outside -- terrain contours and the site's boundary lines,
+its diagonals); furniture outlines at their real sizes in walls; and a site outside -- terrain contours and the site's boundary lines,
 the building's outline open at its exterior doors.  Each element comes from the generator's known plan,
 so :class:`CadSheet` carries the answers: the free space a reader should find (the building's rooms and
-corridors; the stair, the atrium and everything outside the outer wall not free).
+corridors; the stair, the atrium, the furniture -- obstacles on the floor, as the solid reader fills fixtures --
+and everything outside the outer wall not free).
 """
 from __future__ import annotations
 
@@ -35,12 +37,18 @@ INK, PAPER = 30, 246
 
 
 def _door_leaf(img: np.ndarray, gap: tuple[int, int, int, int], rng: np.random.Generator, ink=INK, stroke: int = 1,
-               dash: float | None = 9.0) -> None:
-    """A door leaf at one jamb, opened 90 degrees to a random side, and its swing arc (dashes of ``dash``
+               dash: float | None = 9.0, corridor: tuple | None = None) -> None:
+    """A door leaf at one jamb, opened 90 degrees to a random side -- never into ``corridor`` (a rectangle
+    ``x0, y0, x1, y1``): doors on an escape route open into the rooms -- and its swing arc (dashes of ``dash``
     degrees with gaps as long, or solid with ``dash=None``), ``stroke`` px wide in ``ink``."""
     x0, y0, x1, y1 = gap
     along_y = (x1 - x0) < (y1 - y0)                  # the gap runs along y: the wall is vertical
     side = 1 if rng.random() < 0.5 else -1           # which room the door opens into
+    if corridor is not None:
+        cx0, cy0, cx1, cy1 = corridor
+        px, py = ((x1 if side > 0 else x0 - 1), (y0 + y1) // 2) if along_y else \
+            ((x0 + x1) // 2, (y1 if side > 0 else y0 - 1))
+        side = -side if cx0 <= px <= cx1 and cy0 <= py <= cy1 else side
     first = rng.random() < 0.5                       # which jamb holds the hinge
     if along_y:
         width = y1 - y0
@@ -183,13 +191,14 @@ class CadSheet:
 
 def cad_plans(seeds, **overrides) -> list[Floorplan]:
     """The generator's plans for CAD sheets: 800-1100 px wide by default (the sizes of real CAD exports), walls
-    4-7 px (two lines 2-5 px apart), doors about seven walls wide, a site margin, no solid fixtures."""
+    4-7 px (two lines 2-5 px apart), doors three to four walls wide (a 0.9 m door in 0.2-0.3 m walls), a site
+    margin, no solid fixtures."""
     plans = []
     for s in seeds:
         rng = np.random.default_rng(20_000 + int(s))
         wall = int(rng.integers(4, 8))
         kw = dict(seed=int(s), height=int(rng.integers(560, 800)), width=int(rng.integers(800, 1100)),
-                  rooms=int(rng.integers(7, 13)), wall=wall, door=int(rng.integers(6, 9)) * wall, corridor=True,
+                  rooms=int(rng.integers(7, 13)), wall=wall, door=int(rng.integers(3 * wall, 4 * wall + 1)), corridor=True,
                   outside=int(rng.integers(60, 90)), exterior_doors=2, fixtures=0)
         kw.update(overrides)
         plans.append(generate_plan(PlanSpec(**kw)))
@@ -289,20 +298,26 @@ def _room_numbers(img: np.ndarray, rooms, wall: int, skip: list, rng: np.random.
     return boxes
 
 
-def _furniture(img: np.ndarray, rooms, wall: int, keep_out: list, ink, rng: np.random.Generator) -> None:
-    """Desks (rectangles) and round tables (circles) as thin outlines, free-standing in some rooms."""
+def _furniture(img: np.ndarray, rooms, wall: int, keep_out: list, ink, rng: np.random.Generator) -> np.ndarray:
+    """Desks (rectangles, 6 x 3 walls: 1.5 x 0.75 m in 0.25 m walls) and round tables (4 walls across) as thin
+    outlines, free-standing in some rooms; what they cover (bool: obstacles on the floor)."""
+    covered = np.zeros(img.shape[:2], np.uint8)
     for room in rooms:
         x0, y0, x1, y1 = _inside(room, wall)
         if rng.random() < 0.5 or min(x1 - x0, y1 - y0) < 20 * wall:
             continue
         cx, cy = int(x0 + 0.7 * (x1 - x0)), int(y0 + 0.65 * (y1 - y0))
-        r = int(0.08 * min(x1 - x0, y1 - y0))
-        if any(b[0] - r < cx < b[2] + r and b[1] - r < cy < b[3] + r for b in keep_out):
+        r = int(1.5 * wall)
+        if any(b[0] - 2 * r < cx < b[2] + 2 * r and b[1] - r < cy < b[3] + r for b in keep_out):
             continue
         if rng.random() < 0.5:
+            r = 2 * wall
             cv2.circle(img, (cx, cy), r, ink, 1, cv2.LINE_AA)
+            cv2.circle(covered, (cx, cy), r, 1, -1)
         else:
             cv2.rectangle(img, (cx - 2 * r, cy - r), (cx + 2 * r, cy + r), ink, 1, cv2.LINE_AA)
+            cv2.rectangle(covered, (cx - 2 * r, cy - r), (cx + 2 * r, cy + r), 1, -1)
+    return covered > 0
 
 
 def cad_sheet(plan: Floorplan, seed: int = 0) -> CadSheet:
@@ -331,17 +346,21 @@ def cad_sheet(plan: Floorplan, seed: int = 0) -> CadSheet:
     img = np.full(free.shape + (3,), 255, np.uint8)
     contours, _ = cv2.findContours(walls.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     cv2.polylines(img, contours, True, ink, stroke, cv2.LINE_AA)               # every wall's two outlines
+    faces = np.zeros(free.shape, np.uint8)
+    cv2.polylines(faces, contours, True, 1, stroke)
+    free &= faces == 0                           # a 2-px outline reaches into the room: its ink is wall
     cv2.line(img, (ax0, ay0), (ax1 - 1, ay1 - 1), ink, 1, cv2.LINE_AA)         # "open to below"
     cv2.line(img, (ax0, ay1 - 1), (ax1 - 1, ay0), ink, 1, cv2.LINE_AA)
+    corridor = rooms[-1] if meta["spec"]["corridor"] and len(rooms) >= 3 else None
     for d in doors:
-        _door_leaf(img, d["gap"], rng, ink, stroke, dash=None)
+        _door_leaf(img, d["gap"], rng, ink, stroke, dash=None, corridor=corridor)
     gap = wall - 2 * stroke
     _hatch_stair(img, stair, ink, stroke, pitch=gap + 2 * stroke)
     _site(img, building, wall, ink, rng)
     swings = [(g[0] - (g[3] - g[1]), g[1] - (g[2] - g[0]), g[2] + (g[3] - g[1]), g[3] + (g[2] - g[0]))
               for g in (d["gap"] for d in doors)]                                # a door's gap and its swing
-    labels = _room_numbers(img, rooms, wall, [atrium, *swings], rng)
-    _furniture(img, rooms, wall, [atrium, stair, *labels], ink, rng)
+    labels = _room_numbers(img, rooms, wall, [atrium, stair, *swings], rng)
+    free &= ~_furniture(img, rooms, wall, [atrium, stair, *labels, *swings], ink, rng)
     return CadSheet(img, free, tuple(building), atrium, stair, tuple(d["gap"] for d in doors), tuple(labels),
                     stroke, gap)
 

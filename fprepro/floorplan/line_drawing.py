@@ -19,7 +19,7 @@ module is the classical pipeline a kit without labelled drawings can run:
    ink runs: a wall's two lines, crossed by every scan line that crosses the wall); a wall band is
    ``t_b = 2 s + g`` wide.  Every later length is a multiple of these, never a scale;
 3. **text and symbols removed** by their connected components: an ink component no longer than
-   :data:`TEXT_WALLS` ``x t_b`` each way and nowhere as thick as a band (room numbers, dimension ticks, small
+   :data:`TEXT_BANDS` ``x t_b`` each way and nowhere as thick as a band (room numbers, dimension ticks, small
    symbols) is not ink;
 4. **parallel line pairs closed into wall bands**: a morphological closing with a disk of diameter ``g + 2``
    fills the space between a wall's two lines (and between the treads of a hatched stair), then an opening
@@ -50,7 +50,9 @@ from fprepro.errors import FpreproError
 
 CONTRAST = 12.0         # grey levels darker than the paper round it: ink ...
 NOISE_SIGMAS = 5.0      # ... or this many times the paper's grain, if that is more
-TEXT_WALLS = 6.0        # an ink component shorter than this x t_b each way, and thin, is text or a symbol
+TEXT_BANDS = 6.0        # an ink component shorter than this x t_b each way, thin, closing no hole, is text
+OBJECT_BANDS = 12.0     # a component shorter than this x t_b that closes a hole is a free-standing object
+OUTLINE_BANDS = 6.0     # wall pieces at least this x t_b long make the building's outline
 DOOR_WALLS = 4.0        # the exterior flood passes openings wider than 2 x this x t_b (wider than a door)
 LINE_SHARE = 0.2        # paired-stroke share above which a drawing is read as a line drawing
 READERS = ("auto", "solid", "line")
@@ -176,21 +178,39 @@ def choose_reader(image: np.ndarray, reader: str = "auto") -> str:
     return "line" if measure_lines(ink_mask(lightness(image))).paired_share > LINE_SHARE else "solid"
 
 
-def _drop_text(ink: np.ndarray, band: int, open_d: int) -> np.ndarray:
-    """Step 3: ink components short each way (under TEXT_WALLS x t_b) and thinner than the opening's disk."""
+def _component_extents(labels: np.ndarray, n: int) -> np.ndarray:
+    """The longer side of each labelled component's bounding box (index 0: the background, 0)."""
+    boxes = ndimage.find_objects(labels)
+    return np.array([0] + [max(b[0].stop - b[0].start, b[1].stop - b[1].start) for b in boxes])
+
+
+def _text_and_objects(ink: np.ndarray, band: int, open_d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Step 3: the free-standing objects -- an ink component under OBJECT_BANDS x t_b that closes a hole of
+    more than t_b^2 (a desk's or a table's outline, an atrium's inner wall line; not a glyph's counter), with
+    its hole -- and the text: the other components under TEXT_BANDS x t_b each way, thinner than the opening's
+    disk (room numbers, their glyphs touching or not; dimension ticks, small symbols)."""
     labels, n = ndimage.label(ink, np.ones((3, 3), bool))
     if n == 0:
-        return np.zeros_like(ink)
-    boxes = ndimage.find_objects(labels)
-    extent = np.array([max(b[0].stop - b[0].start, b[1].stop - b[1].start) for b in boxes])
+        return np.zeros_like(ink), np.zeros_like(ink)
+    extent = _component_extents(labels, n)
+    small_ink = (extent < OBJECT_BANDS * band)[labels] & (labels > 0)
+    holes, m = ndimage.label(ndimage.binary_fill_holes(small_ink) & ~small_ink)
+    big = np.bincount(holes.ravel(), minlength=m + 1) > band ** 2
+    big[0] = False
+    inside = big[holes]
+    rims = np.unique(labels[cv2.dilate(inside.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+                            & small_ink])
+    objects = np.isin(labels, rims) | inside
     depth = ndimage.distance_transform_edt(np.pad(ink, 1))[1:-1, 1:-1]
-    thick = np.asarray(ndimage.maximum(2 * depth, labels, np.arange(1, n + 1))).reshape(n)
-    small = np.flatnonzero((extent < TEXT_WALLS * band) & (thick < open_d)) + 1
-    return np.isin(labels, small)
+    thick = np.zeros(n + 1)
+    thick[1:] = np.asarray(ndimage.maximum(2 * depth, labels, np.arange(1, n + 1))).reshape(n)
+    glyph = (extent < TEXT_BANDS * band) & (thick < open_d)
+    glyph[0] = False
+    return glyph[labels] & ~objects, objects
 
 
 def _outside(walls: np.ndarray, band: int) -> np.ndarray:
-    """Step 5: outside the building's outline -- its walls (pieces at least TEXT_WALLS x t_b long) closed across
+    """Step 5: outside the building's outline -- its walls (pieces at least OUTLINE_BANDS x t_b long) closed across
     openings up to 2 x DOOR_WALLS x t_b wide (a closing by distance transforms), holes filled, the largest
     piece."""
     labels, n = ndimage.label(walls, np.ones((3, 3), bool))
@@ -198,7 +218,7 @@ def _outside(walls: np.ndarray, band: int) -> np.ndarray:
         return np.zeros_like(walls)
     boxes = ndimage.find_objects(labels)
     extent = np.array([max(b[0].stop - b[0].start, b[1].stop - b[1].start) for b in boxes])
-    long_walls = np.isin(labels, np.flatnonzero(extent >= TEXT_WALLS * band) + 1)
+    long_walls = np.isin(labels, np.flatnonzero(extent >= OUTLINE_BANDS * band) + 1)
     r = DOOR_WALLS * band
     grown = ndimage.binary_fill_holes(ndimage.distance_transform_edt(~long_walls) <= r)
     inner = ndimage.distance_transform_edt(np.pad(grown, 1))[1:-1, 1:-1] > r
@@ -215,8 +235,8 @@ def read_line_drawing(image: np.ndarray) -> tuple[np.ndarray, LineDrawingReport]
     ink = ink_mask(lightness(image))
     m = measure_lines(ink)
     open_d = int((3 * m.stroke_px + m.spacing_px) / 2 + 0.5)
-    text = _drop_text(ink, m.band_px, open_d)
-    closed, walls = _bands(ink & ~text, m.stroke_px, m.spacing_px)
+    text, objects = _text_and_objects(ink, m.band_px, open_d)
+    closed, walls = _bands((ink & ~text) | objects, m.stroke_px, m.spacing_px)
     outside = _outside(walls, m.band_px)
     free = ~walls & ~outside
     labels, n = ndimage.label(free)
