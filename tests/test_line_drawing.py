@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from fprepro.eval.recording import RouteSpec, recording_key
 from fprepro.floorplan.cleanup import clean_floorplan
 from fprepro.floorplan.drawing import architectural_image, cad_plans, cad_sheet
 from fprepro.floorplan.generator import generated_plans
@@ -13,6 +14,7 @@ from fprepro.floorplan.io import Floorplan, from_array
 from fprepro.floorplan.line_drawing import choose_reader, read_line_drawing
 from fprepro.floorplan.sources import open_floorplan
 from fprepro.floorplan.wall_respect import wall_respect
+from fprepro.sim.config import ClutterSpec, load_environment
 
 SEED = 6003
 
@@ -95,3 +97,16 @@ def test_targets_on_a_cad_sheet(seed):
           f"{largest / c.free.sum():.3f} of the building's free area")
     assert respect.crossing_share <= 0.02
     assert largest >= 0.95 * c.free.sum()
+
+
+def test_a_recording_of_a_line_or_solid_source_follows_its_file(tmp_path):
+    """An edited plan is never replayed from a stale recording, whichever reader prefix names it."""
+    path = tmp_path / "plan.png"
+    env = load_environment()
+    keys = {}
+    for content in (0, 1):
+        cv2.imwrite(str(path), np.full((64, 64), 255 - 100 * content, np.uint8))
+        for prefix in ("", "raw:", "line:", "solid:"):
+            spec = RouteSpec("r", f"{prefix}{path}", ((1.0, 1.0), (2.0, 2.0)), 0.05, ClutterSpec())
+            keys[prefix, content] = recording_key(spec, env)
+    assert all(keys[p, 0] != keys[p, 1] for p in ("", "raw:", "line:", "solid:"))

@@ -32,8 +32,8 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.raycast import virtual_ranges
 from fprepro.floorplan.io import Floorplan
-from fprepro.floorplan import cleanup, io as floorplan_io, raycast
-from fprepro.floorplan.sources import RAW, open_floorplan
+from fprepro.floorplan import cleanup, io as floorplan_io, line_drawing, raycast
+from fprepro.floorplan.sources import open_floorplan, source_file
 from fprepro.geometry import FloorplanToWorld, Pose2D
 from fprepro.perception import boundary as boundary_module, kernels as perception_kernels
 from fprepro.perception.boundary import outer_boundary_of, raw_slice
@@ -53,7 +53,7 @@ BUILDING_SCALE_BEAMS = 120
 # the code a recording is made with (its cache key): the simulator, the LiDAR's backends and the raster cast they
 # share, the robot-side boundary and raw slice recorded with each frame and their kernels, the plan's loading
 RECORDING_SOURCES = (boundary_module, perception_kernels, driver, lidar, lidar_walls, raycast, robot, simulation,
-                     world, cleanup, floorplan_io)
+                     world, cleanup, line_drawing, floorplan_io)
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ class Recording:
 
 def _source_digest(source: str) -> str | None:
     """The SHA-256 of a user's image file (so an edited plan is never replayed from a stale recording)."""
-    path = Path(source[len(RAW):] if source.startswith(RAW) else source)
+    path = Path(source_file(source))                  # raw:, line:, solid: read the same file
     return file_sha256(path) if path.is_file() else None
 
 
