@@ -3,7 +3,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import cli_main, run_cli
 
 from fprepro.errors import FpreproError
 from fprepro.floorplan.io import Floorplan
@@ -208,10 +208,10 @@ def test_perceive_cli_json_and_bad_arguments(tmp_path):
     assert {"poses", "mean_iou_outer_boundary", "mean_iou_raw_slice", "mean_waypoint_nodes"} <= set(r)
     assert len(r["poses"]) == 2 and 0 < r["mean_iou_outer_boundary"] <= 1
     for bad in (["--meters-per-pixel", "0"], ["--meters-per-pixel", "-1"]):
-        p = run_cli("perceive", "--floorplan", path, *bad)
+        p = cli_main("perceive", "--floorplan", path, *bad)
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
     (tmp_path / "x.png").write_text("not an image")
-    p = run_cli("perceive", "--floorplan", tmp_path / "x.png", "--meters-per-pixel", "0.03")
+    p = cli_main("perceive", "--floorplan", tmp_path / "x.png", "--meters-per-pixel", "0.03")
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
 
 

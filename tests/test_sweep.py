@@ -9,6 +9,7 @@ import pytest
 from fprepro.errors import FpreproError
 from fprepro.experiments import sweep
 from fprepro.paths import REPO
+from helpers import cli_main
 
 SCENE = ("hm3d_1",)
 
@@ -127,6 +128,5 @@ def test_swapped_stage_is_never_mistaken_for_the_kit():
 def test_sweep_command_line_rejects_bad_arguments_in_one_line():
     for args, msg in ((["--seeds", "0"], "--seeds"), (["--workers", "0"], "--workers"), (["--out", "x.txt"], ".csv"),
                       (["--design", "full"], "--design")):
-        p = subprocess.run([sys.executable, "-m", "fprepro", "sweep", "--experiment", "scale", *args],
-                           capture_output=True, text=True, cwd=REPO)
+        p = cli_main("sweep", "--experiment", "scale", *args)
         assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
