@@ -218,8 +218,8 @@ def test_outlier_floor_by_hand_and_the_papers_model_without_it():
 
 
 def test_scattered_wrong_fits_do_not_reset_but_agreeing_ones_do():
-    def filt(**kw):
-        pf = ParticleFilter(FilterConfig(particles=400, alpha1=0, alpha2=0, alpha3=0, alpha4=0, **kw),
+    def filt(**kw):                                      # the "cloud" trigger (tests/test_relocalization.py: "tracks")
+        pf = ParticleFilter(FilterConfig(particles=400, alpha1=0, alpha2=0, alpha3=0, alpha4=0, reset_rule="cloud", **kw),
                             rng=np.random.default_rng(3))
         pf.init_tracking(Pose2D(100.0, 100.0, 0.0), PPM)
         return pf

@@ -316,6 +316,23 @@ class ScaleEstimator:
 
 # ---------------------------------------------------------------------------- the filter
 
+RESET_RULES = ("tracks", "cloud")     # FilterConfig.reset_rule (module docstring)
+
+
+@dataclass
+class HypothesisTrack:
+    """Hypotheses of lost updates that agree from update to update (``reset_rule="tracks"``).
+
+    ``poses`` ``(M, 3)`` px: the last agreeing hypotheses, moved on with the odometry (noise-free);
+    ``count``: the lost updates that extended it; ``travel_m``: odometry travel since it began; ``last``:
+    the update that last extended it."""
+
+    poses: np.ndarray
+    count: int
+    travel_m: float
+    last: int
+
+
 @dataclass(frozen=True)
 class FilterConfig:
     """Particle filter parameters; units are metres and radians unless named ``_px``.
@@ -333,8 +350,9 @@ class FilterConfig:
     the rotation and diffuses positions by ``trans * prior_pixels_per_meter``.
 
     ``injection`` (0.1), ``lost_likelihood``, ``lost_updates`` (4), ``agree_sigmas``, ``reset_travel_m``
-    (0.5 m): sensor resetting,
-    the labelled extension of the module docstring; ``injection=0`` (:meth:`paper`) is the paper.
+    (0.5 m), ``reset_rule`` (``"tracks"``; ``"cloud"``: the kit's earlier trigger), ``track_updates`` (8),
+    ``track_gap_updates`` (15):
+    sensor resetting, the labelled extension of the module docstring; ``injection=0`` (:meth:`paper`) is the paper.
 
     ``kernel``: ``"numba"`` (compiled per-particle loops) or ``"numpy"`` (the reference); module docstring.
     """
@@ -353,6 +371,9 @@ class FilterConfig:
     lost_updates: int = 4
     agree_sigmas: float = 3.0        # hypotheses of consecutive lost updates agree within this many sigma
     reset_travel_m: float = 0.5      # ... and the robot drove this far (odometry) while they kept agreeing
+    reset_rule: str = "tracks"          # sensor resetting's trigger: "tracks" (default) or "cloud" (module docstring)
+    track_updates: int = 8              # "tracks": the lost updates a track needs before it resets the filter
+    track_gap_updates: int = 15         # "tracks": a track not matched for this many updates is forgotten
     scale_from_supported: bool = True   # the scale estimate takes only fits the cloud supports
     scale_bootstrap: int = 10           # scale values before the scale gate applies
     scale_gate: float | None = 0.10     # then fits whose scale is this far (relative) from the estimate are ignored
@@ -374,6 +395,12 @@ class FilterConfig:
             raise FpreproError(f"FilterConfig.lost_updates must be at least 1, got {self.lost_updates!r}")
         _positive("FilterConfig.agree_sigmas", self.agree_sigmas)
         _positive("FilterConfig.reset_travel_m", self.reset_travel_m, allow_zero=True)
+        if self.reset_rule not in RESET_RULES:
+            raise FpreproError(f"FilterConfig.reset_rule must be one of {', '.join(RESET_RULES)}, got {self.reset_rule!r}")
+        if int(self.track_updates) < 1:
+            raise FpreproError(f"FilterConfig.track_updates must be at least 1, got {self.track_updates!r}")
+        if int(self.track_gap_updates) < 1:
+            raise FpreproError(f"FilterConfig.track_gap_updates must be at least 1, got {self.track_gap_updates!r}")
         if self.scale_gate is not None:
             _positive("FilterConfig.scale_gate", self.scale_gate)
         if int(self.scale_bootstrap) < 1:
@@ -438,6 +465,9 @@ class ParticleFilter:
         self._agreeing: np.ndarray | None = None   # (M, 3) px: hypotheses of the last lost update, moved on
         self._streak_m = 0.0                        # odometry travel since the agreeing lost updates began
         self._anchored = False                      # the cloud has supported a fit (a tracking start is anchored)
+        self._tracks: list[HypothesisTrack] = []    # reset_rule "tracks": unsupported agreeing hypotheses
+        self._updates = 0                           # calls of update, with or without hypotheses
+        self._doubtable = True                      # "tracks": resets allowed (a tracking start: once confirmed)
 
     # -- state
     @property
@@ -461,6 +491,7 @@ class ParticleFilter:
         self.lost_count = 0
         self._agreeing = None
         self._streak_m = 0.0
+        self._tracks = []
 
     # -- initialisation
     def init_tracking(self, pose_px: Pose2D, pixels_per_meter_guess: float | None = None) -> None:
@@ -470,7 +501,7 @@ class ParticleFilter:
             _positive("pixels_per_meter_guess", pixels_per_meter_guess)
         sd = np.array([c.init_sigma_xy_m * ppm, c.init_sigma_xy_m * ppm, c.init_sigma_theta])
         self._set(pose_px.as_array() + self.rng.normal(size=(c.particles, 3)) * sd)
-        self._anchored = True
+        self._anchored, self._doubtable = True, False
 
     def init_global(self, free: np.ndarray, n: int | None = None) -> None:
         """Particles uniform over the free cells of an ``(H, W)`` bool mask, headings uniform."""
@@ -487,7 +518,7 @@ class ParticleFilter:
         u = self.rng.uniform(size=(n, 2))
         theta = self.rng.uniform(-np.pi, np.pi, size=n)
         self._set(np.stack([cols[pick] + u[:, 0], rows[pick] + u[:, 1], theta], axis=1))
-        self._anchored = False
+        self._anchored, self._doubtable = False, True
 
     # -- motion
     def predict(self, delta_m: Pose2D, pixels_per_meter: float | None, scale_rel_std: float = 0.0) -> None:
@@ -512,7 +543,7 @@ class ParticleFilter:
             r1, r2 = rot1 + sd_r1 * e[:, 0], rot2 + sd_r2 * e[:, 2]
             p[:, :2] += self.rng.normal(size=(n, 2)) * (trans * c.prior_pixels_per_meter)
             p[:, 2] = wrap_angle(p[:, 2] + r1 + r2)
-            self._agreeing = None
+            self._agreeing, self._tracks = None, []
             return
         ppm = _positive("pixels_per_meter", pixels_per_meter)
         rel = _positive("scale_rel_std", scale_rel_std, allow_zero=True)
@@ -530,6 +561,9 @@ class ParticleFilter:
         if self._agreeing is not None:                  # the lost update's hypotheses ride along, noise-free
             _move(self._agreeing, rot1, trans * pixels_per_meter, rot2)
             self._streak_m += trans
+        for track in self._tracks:                      # so do the tracks'
+            _move(track.poses, rot1, trans * pixels_per_meter, rot2)
+            track.travel_m += trans
 
     # -- measurement
     def _spread(self, ppm: float) -> np.ndarray:
@@ -563,6 +597,52 @@ class ParticleFilter:
         else:
             self.lost_count, self._agreeing, self._streak_m = 1, mu, 0.0
 
+    def _follow_tracks(self, hypotheses: Sequence[PoseHypothesis], ppm: float, plain: np.ndarray | None = None,
+                       support: Sequence[PoseHypothesis] = ()) -> np.ndarray | None:
+        """``reset_rule="tracks"``: follow this update's hypotheses as tracks; the poses to reset to (None: none).
+
+        An update whose hypotheses -- or ``support``, the fits the scale gate dropped: a fit at the cloud is
+        evidence that the cloud is right, whatever its scale -- the cloud supports (:meth:`_lost` false) ends
+        every track.  In a lost
+        update, each hypothesis extends the first track (most updates first) one of whose poses it lies
+        within ``agree_sigmas`` of; those that extend none begin new tracks (hypotheses that agree with each
+        other, one).  A track not extended for ``track_gap_updates`` updates is forgotten: a look-alike seen
+        again after a long gap is no evidence that the robot moved there.  Once a track has ``track_updates``
+        updates over at least ``reset_travel_m`` of travel, the filter resets to it and to every other track
+        with at least half as many (a kidnapped robot's correct fits and a look-alike's then compete in the
+        weights, where the look-alike loses each frame it is missing), and forgets them all.  A known start
+        (:meth:`init_tracking`) is not doubted before a first fit has confirmed it: a look-alike seen again
+        and again before then (the start in a room whose own fits fail) is no kidnapping."""
+        c, mu = self.config, _pose_rows(hypotheses)
+        if not self._lost(hypotheses, ppm, plain) or (support and not self._lost(support, ppm)):
+            self._tracks, self.lost_count, self._doubtable = [], 0, True
+            return None
+        if not self._doubtable:
+            return None
+        self._tracks = [t for t in self._tracks if self._updates - t.last <= c.track_gap_updates]
+        free, sigma = np.ones(len(mu), bool), self._spread(ppm)
+        for track in sorted(self._tracks, key=lambda t: -t.count):
+            if not free.any():
+                break
+            near = np.zeros(len(mu), bool)
+            near[free] = squared_mahalanobis(mu[free], track.poses, sigma).min(axis=1) <= c.agree_sigmas ** 2
+            if near.any():
+                track.poses, track.count, track.last = mu[near], track.count + 1, self._updates
+                free &= ~near
+        for k in np.flatnonzero(free):                  # new tracks; hypotheses that agree share one
+            new = [t for t in self._tracks if t.count == 1 and t.last == self._updates and
+                   squared_mahalanobis(mu[k:k + 1], t.poses, sigma).min() <= c.agree_sigmas ** 2]
+            if new:
+                new[0].poses = np.vstack([new[0].poses, mu[k:k + 1]])
+            else:
+                self._tracks.append(HypothesisTrack(mu[k:k + 1].copy(), 1, 0.0, self._updates))
+        self.lost_count = max(t.count for t in self._tracks)
+        if not any(t.count >= c.track_updates and t.travel_m >= c.reset_travel_m for t in self._tracks):
+            return None
+        means = np.vstack([t.poses for t in self._tracks if 2 * t.count >= c.track_updates])
+        self._tracks, self.lost_count = [], 0
+        return means
+
     def _inject(self, means: np.ndarray, hypotheses: Sequence[PoseHypothesis], ppm: float,
                 log_lik: np.ndarray) -> None:
         """Sensor resetting: re-draw ``injection * N`` particles about ``means`` (the agreeing hypotheses)."""
@@ -587,22 +667,33 @@ class ParticleFilter:
         log_lik = self.sensor_model.log_likelihood(particles, hypotheses, pixels_per_meter)
         return np.asarray(log_lik, dtype=float), None
 
-    def update(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None) -> None:
+    def update(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None,
+               support: Sequence[PoseHypothesis] = ()) -> None:
         """Weight by the sensor model, normalise, resample if ESS < ``resample_threshold * N``.
 
-        Nothing happens without hypotheses.
+        Nothing happens without hypotheses.  ``support``: fits that do not weight the particles (those the
+        scale gate dropped) but, under ``reset_rule="tracks"``, show the cloud is not lost when it is near one.
         """
         self._check_ready()
         self.injected = 0
+        self._updates += 1
+        tracks = self.config.injection > 0 and self.config.reset_rule == "tracks"
         if not hypotheses:
+            if tracks and support and pixels_per_meter and not self._lost(support, pixels_per_meter):
+                self._tracks, self.lost_count, self._doubtable = [], 0, True
             return
         log_lik, plain = self._log_likelihoods(self.particles, hypotheses, pixels_per_meter)
         if self.config.injection > 0:
             ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
-            self._track_lost(hypotheses, ppm, plain)
-            if self.lost_count >= self.config.lost_updates and self._streak_m >= self.config.reset_travel_m:
-                self._inject(self._agreeing, hypotheses, ppm, log_lik)
-                self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0
+            if tracks:
+                means = self._follow_tracks(hypotheses, ppm, plain, support)
+                if means is not None:
+                    self._inject(means, hypotheses, ppm, log_lik)
+            else:
+                self._track_lost(hypotheses, ppm, plain)
+                if self.lost_count >= self.config.lost_updates and self._streak_m >= self.config.reset_travel_m:
+                    self._inject(self._agreeing, hypotheses, ppm, log_lik)
+                    self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0
         if self.config.kernel == "numba":
             lw, total, ess = kernels.normalise_log_weights(self.log_weights, log_lik)
         else:
@@ -646,9 +737,10 @@ class ParticleFilter:
         rel = 0.0 if rel is None else min(rel, 0.5)
         self.predict(delta_m, scale.value, rel)
         c = self.config
-        hyps = list(hypotheses)
+        hyps, dropped = list(hypotheses), []
         if c.scale_gate is not None and scale.value is not None and scale.count >= c.scale_bootstrap:
-            hyps = [h for h in hyps if abs(np.log(h.pixels_per_meter / scale.value)) <= np.log1p(c.scale_gate)]
+            keep = [abs(np.log(h.pixels_per_meter / scale.value)) <= np.log1p(c.scale_gate) for h in hyps]
+            hyps, dropped = [h for h, k in zip(hyps, keep) if k], [h for h, k in zip(hyps, keep) if not k]
         if c.scale_from_supported and hyps:
             supported = self.supported(hyps, scale.value)
             self._anchored = self._anchored or bool(supported)
@@ -656,7 +748,7 @@ class ParticleFilter:
             scale.update(supported if self._anchored and scale.value is not None else hyps)
         else:
             scale.update(hyps)
-        self.update(hyps, scale.value)
+        self.update(hyps, scale.value, dropped)
         return self.estimate()
 
     def supported(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None) -> list[PoseHypothesis]:
@@ -666,11 +758,14 @@ class ParticleFilter:
         if not hypotheses:
             return []
         ppm = pixels_per_meter or float(np.median([h.pixels_per_meter for h in hypotheses]))
-        mu, sigma = _pose_rows(hypotheses), self._spread(ppm)
-        if self.config.kernel == "numba":
-            rel = kernels.supported_log_mean(self.log_weights, self.particles, mu,
-                                             np.broadcast_to(sigma, mu.shape).copy())
-        else:
-            maha = squared_mahalanobis(self.particles, mu, sigma)                   # (N, K)
-            rel = logsumexp(self.log_weights[:, None] - 0.5 * maha, axis=0)        # (K,) log mean of exp(-maha/2)
+        rel = self._support_log_mean(_pose_rows(hypotheses), ppm)
         return [h for h, r in zip(hypotheses, rel) if r >= np.log(self.config.lost_likelihood)]
+
+    def _support_log_mean(self, mu: np.ndarray, ppm: float) -> np.ndarray:
+        """``(K,)``: each hypothesis' Gaussian (peak 1) averaged over the weighted particles, in log."""
+        sigma = self._spread(ppm)
+        if self.config.kernel == "numba":
+            return kernels.supported_log_mean(self.log_weights, self.particles, mu,
+                                              np.broadcast_to(sigma, mu.shape).copy())
+        maha = squared_mahalanobis(self.particles, mu, sigma)                   # (N, K)
+        return logsumexp(self.log_weights[:, None] - 0.5 * maha, axis=0)        # (K,) log mean of exp(-maha/2)
