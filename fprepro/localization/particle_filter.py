@@ -53,7 +53,16 @@ Three extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :met
   the previous lost update's hypotheses moved on by the odometry since -- while the robot drove at
   least ``reset_travel_m``.  Scattered wrong fits never agree from frame to frame, so they never
   trigger a reset; a kidnapped robot's correct fits do.  The travel keeps a look-alike room that is
-  matched again and again while the robot turns on the spot from taking over.
+  matched again and again while the robot turns on the spot from taking over.  That is the trigger
+  ``FilterConfig.reset_rule="cloud"``; the default, ``"tracks"`` (:meth:`ParticleFilter._follow_tracks`),
+  follows each place of the lost updates' hypotheses as its own track (so a look-alike interleaved with
+  the right place does not break the right place's streak), forgets a track unseen for
+  ``track_gap_updates`` updates, resets after ``track_updates`` (8) to every track seen at least half as
+  often, lets a fit the scale gate dropped still show the cloud is right, and does not doubt a known start
+  before a first fit confirms it.  Traced (issue 31): the drawn flat of check-contracts has three alike
+  rooms, and the kidnap's reset went to one 7.9 m away, which then kept supporting the cloud (102 frames to
+  recover; 28 with tracks); on architectural_5007 four fits of a look-alike 14.5 m away (the right place's
+  fits dropped by the scale gate) and one more 30 frames later reset the cloud there (ATE 3.65 m; 0.11 m).
 
 Everything is vectorised over particles; there is no global state and every
 random draw uses the ``numpy.random.Generator`` passed in.
