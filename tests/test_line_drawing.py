@@ -1,10 +1,13 @@
 """The line-drawing reader (fprepro.floorplan.line_drawing) and wall respect on CAD sheets with known answers."""
+import json
+
 import cv2
 import networkx as nx
 import numpy as np
 import pytest
 from scipy import ndimage
 
+from fprepro.__main__ import main
 from fprepro.eval.recording import RouteSpec, recording_key
 from fprepro.floorplan.cleanup import clean_floorplan
 from fprepro.floorplan.drawing import architectural_image, cad_plans, cad_sheet
@@ -12,7 +15,7 @@ from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.io import Floorplan, from_array
 from fprepro.floorplan.line_drawing import choose_reader, read_line_drawing
-from fprepro.floorplan.sources import open_floorplan
+from fprepro.floorplan.sources import open_floorplan, reader_source
 from fprepro.floorplan.wall_respect import wall_respect
 from fprepro.sim.config import ClutterSpec, load_environment
 
@@ -110,3 +113,19 @@ def test_a_recording_of_a_line_or_solid_source_follows_its_file(tmp_path):
             spec = RouteSpec("r", f"{prefix}{path}", ((1.0, 1.0), (2.0, 2.0)), 0.05, ClutterSpec())
             keys[prefix, content] = recording_key(spec, env)
     assert all(keys[p, 0] != keys[p, 1] for p in ("", "raw:", "line:", "solid:"))
+
+
+def test_interpret_writes_the_wall_respect_and_takes_a_reader(tmp_path, capsys):
+    """interpret on a CAD sheet: graph.json's graph.wall_respect as printed; --reader with --no-cleanup: exit 2,
+    nothing written; run and interpret name a plan the same way (sources.reader_source)."""
+    c = cad_sheet(cad_plans([SEED], height=420, width=600, rooms=6)[0], SEED)
+    path = tmp_path / "cad.png"
+    cv2.imwrite(str(path), c.image)
+    assert main(["interpret", str(path), "--out", str(tmp_path / "a"), "--beams", "8"]) == 0
+    respect = json.loads((tmp_path / "a" / "graph.json").read_text())["graph"]["wall_respect"]
+    assert f"{respect['crossing']}/{respect['edges']} edges" in capsys.readouterr().out
+    assert respect["crossing_share"] <= 0.02
+    assert main(["interpret", str(path), "--out", str(tmp_path / "b"), "--no-cleanup", "--reader", "line"]) == 2
+    assert not (tmp_path / "b").exists()
+    assert [reader_source("p.png", *a) for a in ((True, "auto"), (True, "line"), (True, "solid"), (False, "auto"))] \
+        == ["p.png", "line:p.png", "solid:p.png", "raw:p.png"]

@@ -14,15 +14,16 @@ import numpy as np
 from fprepro.errors import FpreproError
 from fprepro.floorplan.figures import save_ftg_figure
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
-from fprepro.floorplan.sources import RAW, SOURCE_HELP, open_floorplan
-from fprepro.floorplan.wall_respect import wall_respect
+from fprepro.floorplan.sources import SOURCE_HELP, add_reader_argument, open_floorplan, reader_source
+from fprepro.floorplan.wall_respect import WallRespect, wall_respect
 
 
 def add_commands(sub) -> None:
     p = sub.add_parser("interpret", help="floorplan image -> GVD, FTG and virtual scans (paper III-A)",
                        description="Build the Floorplan Topology Graph of a floorplan image and a 360-degree "
                                    "virtual scan at each node. Writes DIR/graph.json (networkx node-link JSON, "
-                                   "nodes with x, y in pixels, x = column, y = row; edges with length in pixels), "
+                                   "nodes with x, y in pixels, x = column, y = row; edges with length in pixels; for an image file, "
+                                   "graph.wall_respect: edges, crossing, crossing_share, kernel_px), "
                                    "DIR/graph.png (GVD and FTG over the plan) and DIR/scans.npz.")
     p.add_argument("image", help=SOURCE_HELP)
     p.add_argument("--out", required=True, metavar="DIR", help="folder to write graph.json, graph.png, scans.npz")
@@ -31,10 +32,7 @@ def add_commands(sub) -> None:
     p.add_argument("--no-cleanup", dest="cleanup", action="store_false",
                    help="read an image file as it is (default: remove text, dimension lines and door leaves, fill "
                         "fixtures and hatching; fprepro.floorplan.cleanup)")
-    p.add_argument("--reader", choices=("auto", "solid", "line"), default="auto",
-                   help="how an image file is read: solid walls (fprepro.floorplan.cleanup), line drawings with "
-                        "double-line walls (fprepro.floorplan.line_drawing), or auto (default: by its paired-stroke "
-                        "share)")
+    add_reader_argument(p)
     p.add_argument("--prune-radius", type=float, default=None, metavar="R",
                    help="merge FTG vertices closer than R pixels (default: 3%% of the larger image side)")
     p.add_argument("--beams", type=int, default=360, metavar="N", help="beams per virtual scan (default 360)")
@@ -44,8 +42,12 @@ def add_commands(sub) -> None:
 OUTPUTS = ("graph.json", "scans.npz", "graph.png")
 
 
-def _write_outputs(result, folder: Path) -> None:
+def _write_outputs(result, folder: Path, respect: WallRespect | None) -> None:
     data = nx.node_link_data(result.graph, edges="edges")
+    if respect is not None:                   # graph.json's "graph": the wall respect of the FTG
+        data["graph"] = {**data.get("graph", {}), "wall_respect": {
+            "edges": respect.edges, "crossing": respect.crossing,
+            "crossing_share": round(respect.crossing_share, 4), "kernel_px": respect.kernel_px}}
     (folder / "graph.json").write_text(json.dumps(data))
     np.savez_compressed(folder / "scans.npz", ranges=result.ranges.astype(np.float32),
                         nodes=np.array(list(result.graph.nodes)), xy=result.ftg.node_xy(),
@@ -56,10 +58,7 @@ def _write_outputs(result, folder: Path) -> None:
 def run_interpret(args) -> int:
     if args.beams < 8:
         raise FpreproError(f"--beams must be at least 8, got {args.beams}")
-    if not args.cleanup and args.reader != "auto":
-        raise FpreproError("--no-cleanup reads the image as it is; it takes no --reader")
-    prefix = RAW if not args.cleanup else ("" if args.reader == "auto" else f"{args.reader}:")
-    plan = open_floorplan(prefix + args.image, args.threshold)
+    plan = open_floorplan(reader_source(args.image, args.cleanup, args.reader), args.threshold)
     result = interpret(plan, InterpreterConfig(prune_radius=args.prune_radius, beams=args.beams))
     if result.graph.number_of_nodes() == 0:
         raise FpreproError(f"{args.image}: the plan gave no FTG nodes; check the image or --threshold")
@@ -69,17 +68,16 @@ def run_interpret(args) -> int:
         staging = Path(tempfile.mkdtemp(prefix=".interpret-", dir=out))
     except OSError as err:
         raise FpreproError(f"{out}: cannot write the output folder ({err.strerror})")
+    g = result.graph
+    w = wall_respect(cv2.imread(args.image, cv2.IMREAD_COLOR), g) if Path(args.image).is_file() else None
     try:
-        _write_outputs(result, staging)
+        _write_outputs(result, staging, w)
         for name in OUTPUTS:                      # all three appear together, or none
             os.replace(staging / name, out / name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    g = result.graph
-    respect = ""
-    if Path(args.image).is_file():
-        w = wall_respect(cv2.imread(args.image, cv2.IMREAD_COLOR), g)
-        respect = f", {w.crossing}/{w.edges} edges ({100 * w.crossing_share:.1f} %) through the drawing's walls"
+    respect = "" if w is None else \
+        f", {w.crossing}/{w.edges} edges ({100 * w.crossing_share:.1f} %) through the drawing's walls"
     print(f"{plan.name}: {plan.shape[1]}x{plan.shape[0]} px, GVD {int(result.ftg.gvd.sum())} px, "
           f"FTG {g.number_of_nodes()} nodes, {g.number_of_edges()} edges, "
           f"{nx.number_connected_components(g)} component(s){respect}, {args.beams}-beam scans -> {out}")

@@ -29,7 +29,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.sources import RAW
+from fprepro.floorplan.sources import add_reader_argument, reader_source
 from fprepro.geometry import check_scale
 
 
@@ -43,6 +43,7 @@ def add_commands(sub) -> None:
                    help="true scale of the plan (simulator and evaluator only)")
     p.add_argument("--no-cleanup", dest="cleanup", action="store_false",
                    help="use the image as it is (default: the interpreter's clean-up for real plans)")
+    add_reader_argument(p)
     p.add_argument("--goals", type=int, default=2, metavar="N",
                    help="point goals navigated (default 2); a plan with fewer routes of the band's length runs "
                         "those it has and says so (summary.json goals_run, goals_note)")
@@ -61,7 +62,7 @@ def run_pipeline(args) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".fprepro-run-", dir=out.parent))
     try:
-        source = args.floorplan if args.cleanup else RAW + args.floorplan
+        source = reader_source(args.floorplan, args.cleanup, args.reader)
         summary = _run(source, scale, args.goals, args.seed, tmp)
         out.mkdir(exist_ok=True)
         for f in tmp.iterdir():

@@ -23,6 +23,7 @@ from fprepro.errors import FpreproError
 from fprepro.floorplan.generator import PlanSpec, generated_plans
 from fprepro.floorplan.hm3d import HM3D_SCENES, load_hm3d
 from fprepro.floorplan.io import Floorplan, load_floorplan
+from fprepro.floorplan.line_drawing import READERS
 
 SOURCE_HELP = ("floorplan image (free space bright), hm3d_1 ... hm3d_9 for ir-sim's HM3D-derived maps, "
                "or generated:SEED")
@@ -60,6 +61,27 @@ def source_file(source: str) -> str:
         if str(source).startswith(prefix):
             return str(source)[len(prefix):]
     return str(source)
+
+
+READER_HELP = ("how an image file is read: solid walls (fprepro.floorplan.cleanup), line drawings with double-line "
+               "walls (fprepro.floorplan.line_drawing), or auto (default: by its paired-stroke share)")
+
+
+def add_reader_argument(parser) -> None:
+    """``--reader auto|solid|line`` (the line-drawing reader's choice), for every command that reads a plan."""
+    parser.add_argument("--reader", choices=READERS, default="auto", help=READER_HELP)
+
+
+def reader_source(path: str, cleanup: bool = True, reader: str = "auto") -> str:
+    """The source naming ``path`` read as asked: ``raw:`` without the clean-up, ``line:`` / ``solid:`` with
+    a reader forced, the path itself where the reader is chosen automatically."""
+    if reader not in READERS:
+        raise FpreproError(f"unknown reader {reader!r}; use {', '.join(READERS)}")
+    if not cleanup:
+        if reader != "auto":
+            raise FpreproError("--no-cleanup reads the image as it is; it takes no --reader")
+        return RAW + str(path)
+    return str(path) if reader == "auto" else f"{reader}:{path}"
 
 
 def open_floorplan(source: str, threshold: float | None = None, base: Path | str | None = None) -> Floorplan:
