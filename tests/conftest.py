@@ -3,7 +3,7 @@ finish together (longest processing time first) instead of one waiting on a note
 
 SLOW_FIRST = ("test_notebook_runs[06_", "test_notebook_runs[10_", "test_notebook_runs[11_",
               "test_notebook_runs[04_", "test_run_navigates_the_goals_a_small_plan_offers",
-              "test_sweep_on_dask_equals_the_serial_run", "test_localize_cli_contract",
+              "test_sweep_on_dask_equals_the_serial_run", "test_localize_tum_writes_the_truth_beside_it",
               "test_a_real_discrepancy_episode_runs")
 
 

@@ -7,7 +7,7 @@ import pytest
 from fprepro.eval.localization import frames_to_recover, run_method
 from fprepro.eval.recording import record_route
 from fprepro.localization.encoder import load_encoder
-from helpers import gen_1_setup, run_cli
+from helpers import cli_main, gen_1_setup, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -51,18 +51,10 @@ def test_frames_to_recover_by_hand():
     assert frames_to_recover(np.array([0.1, 0.2, 0.9]), 0) is None      # still off at the end: never
 
 
-def test_localize_cli_contract(tmp_path):
-    p = run_cli("localize", "--scene", "hm3d_9", "--method", "amcl", "--scale", "0.5", "--json",
-                "--tum", tmp_path / "t.tum")
-    assert p.returncode == 0, p.stderr
-    out = json.loads(p.stdout.strip().splitlines()[-1])
-    for key in ("method", "frames", "route_m", "ate_m", "rpe_m", "final_error_m", "scale_estimate", "scale_true"):
-        assert key in out
-    assert out["method"] == "amcl" and abs(out["scale_estimate"] - 0.5 * out["scale_true"]) < 1e-9
-    lines = [x for x in (tmp_path / "t.tum").read_text().splitlines() if not x.startswith("#")]
-    assert len(lines) == out["frames"] and len(lines[0].split()) == 8
+def test_localize_cli_refuses_bad_input_with_one_line():
+    """The success path and its JSON keys: tests/test_localize_tum.py (one AMCL run for both)."""
     for bad in (["--scene", "nope"], ["--scene", "hm3d_9", "--scale", "2"], ["--scene", "hm3d_9", "--method", "amcl",
                 "--scale", "-1"], ["--floorplan", "hm3d_9"], ["--scene", "hm3d_9", "--kidnap-at", "-1"],
                 ["--scene", "hm3d_9", "--recovery-alphas", "0.001", "0.1"]):
-        p = run_cli("localize", *bad)
+        p = cli_main("localize", *bad)
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, (bad, p.stderr)

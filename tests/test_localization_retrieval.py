@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from fprepro.errors import FpreproError
-from helpers import run_cli
+from helpers import cli_main, run_cli
 from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.interpreter import interpret
 from fprepro.geometry import Pose2D
@@ -152,9 +152,9 @@ def test_eval_retrieval_cli_json_and_bad_arguments(tmp_path):
     assert {"queries", "nodes", "top1", "top5", "top10"} <= set(out) and out["queries"] == 20
     assert 0 <= out["top1"] <= out["top5"] <= out["top10"] <= 1
     for bad in (["--region-samples", "-1"], ["--queries", "0"]):
-        p = run_cli("eval-retrieval", "--floorplan", path, *bad)
+        p = cli_main("eval-retrieval", "--floorplan", path, *bad)
         assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
-    p = run_cli("eval-retrieval", "--floorplan", tmp_path / "missing.png")
+    p = cli_main("eval-retrieval", "--floorplan", tmp_path / "missing.png")
     assert p.returncode == 2 and "missing.png" in p.stderr
 
 

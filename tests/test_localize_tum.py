@@ -1,4 +1,5 @@
-"""``localize --tum FILE`` writes the pair evo reads (issue 19): the estimate and, beside it, the evaluator's truth."""
+"""``localize --tum FILE`` writes the pair evo reads (issue 19): the estimate and, beside it, the evaluator's truth;
+the same run checks the command's JSON contract (its bad input: tests/test_localization_replay.py)."""
 import json
 
 import numpy as np
@@ -29,6 +30,9 @@ def test_localize_tum_writes_the_truth_beside_it_and_its_ate_is_the_kits(tmp_pat
     p = run_cli("localize", "--scene", "hm3d_9", "--method", "amcl", "--scale", "0.5", "--json", "--tum", tum)
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout.strip().splitlines()[-1])
+    for key in ("method", "frames", "route_m", "ate_m", "rpe_m", "final_error_m", "scale_estimate", "scale_true"):
+        assert key in out, key
+    assert out["method"] == "amcl" and abs(out["scale_estimate"] - 0.5 * out["scale_true"]) < 1e-9
     truth_file = truth_tum_path(tum)
     assert truth_file == tmp_path / "amcl.tum.truth.tum" and truth_file.is_file()
     est, truth = _tum_rows(tum), _tum_rows(truth_file)
