@@ -21,6 +21,8 @@ def test_the_gallery_holds_ten_plans_or_more_none_of_them_trained_or_evaluated_o
     assert not trained & set(SHEET_SEEDS)
     assert not {"hm3d_1", "hm3d_5", "hm3d_9"} & set(HM3D_MAPS)
     assert all(0.02 <= p.meters_per_pixel <= 0.07 for p in plans)
+    assert sum(p.kind == "CAD line drawing" for p in plans) >= 4
+    assert not {p.kind for p in gallery_plans("quick", folder=tmp_path)} & {"CAD line drawing"}
     assert [p.name for p in gallery_plans("quick", ["hm3d_4"], tmp_path)] == ["hm3d_4"]
     with pytest.raises(FpreproError, match="unknown gallery plan"):
         gallery_plans("quick", ["hm3d_1"], tmp_path)
@@ -35,12 +37,13 @@ def test_the_clean_up_joins_an_architects_sheet_into_one_graph(tmp_path):
 
 def test_the_table_averages_its_rows_and_shows_every_plan():
     row = {"name": "p", "kind": "HM3D map", "meters_per_pixel": 0.03, "ftg_nodes_raw": 40, "ftg_nodes_clean": 30,
-           "ftg_components_raw": 3, "ftg_components_clean": 1, "retrieval_top10": 0.8, "ate_m": 0.1, "rpe_m": 0.01,
+           "ftg_components_raw": 3, "ftg_components_clean": 1, "walls_crossed_pct": 2.5, "retrieval_top10": 0.8, "ate_m": 0.1, "rpe_m": 0.01,
            "scale_error_pct": -1.0, "global_start_frames": 12, "sr_true": 1.0, "spl_true": 0.9, "sr_estimated": 0.5,
            "spl_estimated": 0.4, "goals": 2, "seconds": 60.0}
     table = gallery_table([row, row | {"name": "q", "sr_estimated": 1.0, "scale_error_pct": 2.0}], "quick")
     assert table["average"]["sr_estimated"] == 0.75 and table["average"]["abs_scale_error_pct"] == 1.5
     md = gallery_markdown(table)
+    assert table["average"]["walls_crossed_pct"] == 2.5 and "edges through walls %" in md and "| 2.5 |" in md
     assert "| p | HM3D map |" in md and "40→30" in md and "| average |" in md and "1.5 (abs)" in md
 
 

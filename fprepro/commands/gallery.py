@@ -1,7 +1,8 @@
 """``python -m fprepro gallery``: the whole pipeline on plans the kit was not tuned on (:mod:`fprepro.experiments.gallery`).
 
 ``gallery [--profile quick|full] [--plans NAME ...] [--seed K] [--workers W] [--scheduler ADDRESS] [--json]``
-runs one row per plan (FTG before/after the clean-up, retrieval top-10, ATE, RPE, scale error, global-start
+runs one row per plan (FTG before/after the clean-up, the share of FTG edges through the drawing's walls,
+retrieval top-10, ATE, RPE, scale error, global-start
 frames, SR and SPL with the true and with the estimated pose, wall time) as Dask tasks, and writes
 ``results/tables/gallery_PROFILE.json`` and ``.md`` (shown in ``results/index.html``); ``--json`` prints the
 table as one JSON line, else the Markdown table.
@@ -17,11 +18,12 @@ from fprepro.timing import cores
 
 def add_commands(sub) -> None:
     p = sub.add_parser("gallery", help="the pipeline on plans the kit was not tuned on: one row per plan",
-                       description="Architect's sheets and HM3D maps that are not evaluation scenes, at several "
+                       description="Architect's sheets, CAD line drawings and HM3D maps that are not evaluation "
+                                   "scenes, at several "
                                    "true scales: FTG, retrieval, localization, navigation with the true and the "
                                    "estimated pose, one Dask task per plan.")
     p.add_argument("--profile", choices=("quick", "full"), default="quick",
-                   help="quick: two plans, short routes; full: twelve plans")
+                   help="quick: two plans, short routes; full: sixteen plans (four of them CAD line drawings)")
     p.add_argument("--plans", nargs="+", default=None, metavar="NAME",
                    help="only these gallery plans (e.g. architectural_5003 hm3d_4)")
     p.add_argument("--seed", type=int, default=0, metavar="K")

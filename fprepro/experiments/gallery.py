@@ -3,13 +3,16 @@
 The three evaluation scenes say how the kit does where it was built; the gallery says how it does on a
 user's plan.  Each :class:`GalleryPlan` is a floorplan image the kit did not see while it was tuned -- an
 architect's sheet of :mod:`fprepro.floorplan.drawing` (room names, door leaves and arcs, windows,
-dimensions; written to a PNG file and read back as a user's file is, clean-up included) or an HM3D-derived
-map that is not an evaluation scene -- at a true scale only the simulator and the evaluator know: the scale
+dimensions; written to a PNG file and read back as a user's file is, clean-up included), a CAD line drawing of
+the same module (double-line walls in light or coloured ink, room numbers, swing arcs, a hatched stair, an
+atrium, a site outside; read by the line-drawing reader, :mod:`fprepro.floorplan.line_drawing`, as a user's
+file is: the automatic choice) or an HM3D-derived map that is not an evaluation scene -- at a true scale only the simulator and the evaluator know: the scale
 at which the plan's median passage is 1.05 m wide (the rule of ``environment/scenes.toml``,
 :func:`passage_scale`) times a factor of 0.9 to 1.25 per plan, so the plans come at several true scales.  Per plan
 :func:`plan_row` measures, with the same functions the rest of the kit uses:
 
-- the FTG before and after the clean-up for real plans (nodes, connected components; III-A);
+- the FTG before and after the clean-up for real plans (nodes, connected components; III-A), and its wall
+  respect: the share of FTG edges through the drawing's walls (:mod:`fprepro.floorplan.wall_respect`);
 - retrieval top-10 on corrupted virtual scans of the plan (III-C.1, :func:`evaluate_retrieval`);
 - a seeded route driven and localized with ours from a known start (ATE, RPE, the scale error at the end,
   III-C) and from no start at all (frames until the error stays below 0.5 m);
@@ -31,16 +34,18 @@ import numpy as np
 from skimage.morphology import skeletonize
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.drawing import architectural_image
+from fprepro.floorplan.drawing import architectural_image, cad_image, cad_plans
 from fprepro.floorplan.generator import generated_plans
 from fprepro.floorplan.interpreter import interpret
 from fprepro.floorplan.io import clearance
 from fprepro.floorplan.sources import RAW, open_floorplan
+from fprepro.floorplan.wall_respect import wall_respect
 from fprepro.paths import cache_dir
 
 PASSAGE_WIDTH_M = 1.05          # the HM3D maps' scale rule (environment/scenes.toml)
 SHEET_SEEDS = (5003, 5004, 5005, 5006, 5007, 5008)     # never training (1000-1029) or validation (2000-2001)
 SCALE_FACTORS = (1.0, 1.25, 0.9, 1.1, 1.0, 1.2)       # x the passage rule's scale, per plan: several true scales
+CAD_SEEDS = (6005, 6010, 6007, 6012)       # not the line-drawing tests' sheets (6001-6004); 0.02-0.07 m/px
 HM3D_MAPS = ("hm3d_2", "hm3d_3", "hm3d_4", "hm3d_6", "hm3d_7", "hm3d_8")   # not evaluation scenes
 PROFILE_GOALS = {"quick": 1, "full": 4}       # quick: a first look
 PROFILE_FRAMES = {"quick": 250, "full": 1000}
@@ -51,7 +56,7 @@ class GalleryPlan:
     """A plan of the gallery: its name, the floorplan source the robot gets, its kind and true scale."""
     name: str
     source: str
-    kind: str                   # "architectural sheet" | "HM3D map"
+    kind: str                   # "architectural sheet" | "CAD line drawing" | "HM3D map"
     meters_per_pixel: float
 
 
@@ -76,15 +81,38 @@ def sheet_file(seed: int, folder: Path | None = None) -> Path:
     return path
 
 
+def cad_file(seed: int, folder: Path | None = None) -> Path:
+    """The CAD line drawing of :func:`fprepro.floorplan.drawing.cad_plans`' plan ``seed`` as a PNG file
+    (written once)."""
+    # OpenCV writes the sheet: loaded only when a sheet is made
+    import cv2
+    folder = Path(folder or cache_dir("gallery"))
+    path = folder / f"cad_{seed}.png"
+    if not path.exists():
+        cv2.imwrite(str(path), cad_image(cad_plans([seed])[0], seed))
+    return path
+
+
+def _true_scale(name: str, source: str) -> float:
+    """The scale rule: a CAD sheet's doors are PASSAGE_WIDTH_M wide (its rooms are far wider than its passages,
+    so the median passage would make the doors too narrow for the robot); any other plan's median passage is."""
+    if name.startswith("cad_"):
+        return PASSAGE_WIDTH_M / cad_plans([int(name[4:])])[0].meta["spec"]["door"]
+    return passage_scale(open_floorplan(source).free)
+
+
 def gallery_plans(profile: str = "quick", names=None, folder: Path | None = None) -> list[GalleryPlan]:
-    """The gallery's plans: six architect's sheets and six HM3D maps in the full profile, one of each in the
-    quick one; ``names`` picks plans by name (``architectural_5003``, ``hm3d_4``, ...)."""
+    """The gallery's plans: six architect's sheets, four CAD line drawings and six HM3D maps in the full
+    profile, a sheet and a map in the quick one; ``names`` picks plans by name (``architectural_5003``,
+    ``cad_6005``, ``hm3d_4``, ...)."""
     if profile not in PROFILE_GOALS:
         raise FpreproError(f"unknown profile {profile!r}; use quick or full")
     sheets = [(f"architectural_{s}", str(sheet_file(s, folder)), "architectural sheet") for s in SHEET_SEEDS]
+    cads = [(f"cad_{s}", str(cad_file(s, folder)), "CAD line drawing") for s in CAD_SEEDS]
     maps = [(m, f"hm3d:{m}", "HM3D map") for m in HM3D_MAPS]
-    plans = [GalleryPlan(name, src, kind, round(f * passage_scale(open_floorplan(src).free), 4))
-             for group in (sheets, maps) for (name, src, kind), f in zip(group, SCALE_FACTORS)]
+    groups = (sheets, maps) if profile == "quick" and not names else (sheets, cads, maps)
+    plans = [GalleryPlan(name, src, kind, round(f * _true_scale(name, src), 4))
+             for group in groups for (name, src, kind), f in zip(group, SCALE_FACTORS)]
     if names:
         known = {p.name: p for p in plans}
         unknown = [n for n in names if n not in known]
@@ -103,6 +131,15 @@ def ftg_counts(source: str, clean_graph: nx.Graph | None = None) -> dict:
     return {f"ftg_{what}_{key}": count for key, graph in (("raw", raw), ("clean", clean))
             for what, count in (("nodes", graph.number_of_nodes()),
                                 ("components", nx.number_connected_components(graph)))}
+
+
+def walls_crossed_pct(plan: GalleryPlan, fp, graph: nx.Graph) -> float:
+    """Wall respect: the share (%) of FTG edges through the walls of the plan's drawing (its image file, or
+    a shipped map's own image)."""
+    # OpenCV reads the drawing: loaded only when a row is measured
+    import cv2
+    image = cv2.imread(plan.source, cv2.IMREAD_COLOR) if Path(plan.source).is_file() else fp.image()
+    return round(100 * wall_respect(image, graph).crossing_share, 2)
 
 
 def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> dict:
@@ -141,7 +178,7 @@ def plan_row(plan: GalleryPlan, profile: str = "quick", seed: int = 0) -> dict:
     fp = open_floorplan(plan.source)
     graph = interpret(fp).graph
     row = {**asdict(plan), "size_m": [round(s * plan.meters_per_pixel, 1) for s in fp.free.shape[::-1]],
-           **ftg_counts(plan.source, graph)}
+           **ftg_counts(plan.source, graph), "walls_crossed_pct": walls_crossed_pct(plan, fp, graph)}
     row["retrieval_top10"] = round(evaluate_retrieval(fp.free, graph.copy(), encoder, seed=seed)["top10"], 3)
     row.update(_localization(plan, seed, PROFILE_FRAMES[profile], encoder, env))
     row.update(_navigation(plan, fp, graph, seed, PROFILE_GOALS[profile], encoder, env))
@@ -183,12 +220,13 @@ def _line(row: dict) -> str:
             f"{row['sr_estimated']:.2f}, {row['seconds']:.0f} s")
 
 
-AVERAGED = ("retrieval_top10", "ate_m", "rpe_m", "sr_true", "spl_true", "sr_estimated", "spl_estimated", "seconds")
+AVERAGED = ("walls_crossed_pct", "retrieval_top10", "ate_m", "rpe_m", "sr_true", "spl_true", "sr_estimated", "spl_estimated", "seconds")
 
 
 def gallery_table(rows: list[dict], profile: str, seed: int = 0) -> dict:
     """The gallery table: the rows and their averages (the scale error's as a mean absolute error)."""
-    avg = {k: round(float(np.mean([r[k] for r in rows if r[k] is not None])), 4) for k in AVERAGED}
+    avg = {k: round(float(np.mean(v)), 4) if (v := [r[k] for r in rows if r.get(k) is not None]) else None
+           for k in AVERAGED}
     errors = [abs(r["scale_error_pct"]) for r in rows if r["scale_error_pct"] is not None]
     avg["abs_scale_error_pct"] = round(float(np.mean(errors)), 2) if errors else None
     note = (f"{len(rows)} plans the kit was not tuned on, {profile} profile, seed {seed}. Navigation: ours, "
@@ -198,13 +236,13 @@ def gallery_table(rows: list[dict], profile: str, seed: int = 0) -> dict:
 
 
 COLUMNS = (("plan", "name"), ("kind", "kind"), ("m/px", "meters_per_pixel"), ("FTG nodes raw→clean", None),
-           ("components raw→clean", None), ("top-10", "retrieval_top10"), ("ATE m", "ate_m"), ("RPE m", "rpe_m"),
+           ("components raw→clean", None), ("edges through walls %", "walls_crossed_pct"), ("top-10", "retrieval_top10"), ("ATE m", "ate_m"), ("RPE m", "rpe_m"),
            ("scale err %", "scale_error_pct"), ("global start frames", "global_start_frames"),
            ("SR true", "sr_true"), ("SPL true", "spl_true"), ("SR est.", "sr_estimated"),
            ("SPL est.", "spl_estimated"), ("goals", "goals"), ("s", "seconds"))
 
 
-FORMATS = {"meters_per_pixel": ".4f", "scale_error_pct": "+.2f", "seconds": ".0f"}
+FORMATS = {"meters_per_pixel": ".4f", "walls_crossed_pct": ".1f", "scale_error_pct": "+.2f", "seconds": ".0f"}
 
 
 def row_cells(row: dict) -> list[str]:
@@ -224,7 +262,7 @@ def average_cells(table: dict) -> list[str]:
     """The averages' row of the gallery table, in :data:`COLUMNS` order."""
     a = table["average"]
     cells = {"name": "average", "scale_error_pct": f"{a['abs_scale_error_pct']} (abs)"}
-    cells.update({k: f"{a[k]:.3f}" for k in AVERAGED if k != "seconds"})
+    cells.update({k: "—" if a[k] is None else f"{a[k]:.3f}" for k in AVERAGED if k != "seconds"})
     cells["seconds"] = f"{a['seconds']:.0f}"
     return [cells.get(key, "") for _, key in COLUMNS]
 
