@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fprepro.errors import FpreproError
-from fprepro.eval.navigation import RouteResult, metrics, spl, string_pulled
+from fprepro.eval.navigation import EstimatedPoseTrace, RouteResult, metrics, spl, string_pulled
 from fprepro.navigation.agent import NavigationAgent
 from fprepro.sim.config import load_environment
 from helpers import run_cli
@@ -20,6 +20,15 @@ def test_spl_of_a_hand_made_episode_set():
     assert spl(rs) == pytest.approx((0.8 + 0.0 + 1.0 + 1.0) / 4)
     m = metrics(rs)
     assert m["sr"] == 0.75 and m["spl_first"] == pytest.approx(0.8) and len(m["routes"]) == 4
+
+
+def test_a_routes_summary_has_its_turning_its_recoveries_and_with_the_estimated_pose_its_largest_error():
+    r = RouteResult(True, 5.0, 4.0, 10.0, 0.8, np.zeros((0, 2)), turn_deg_per_frame=2.34567, recoveries=2)
+    assert r.summary()["turn_deg_per_frame"] == 2.346 and r.summary()["recoveries"] == 2
+    assert "pose_error_max_m" not in r.summary()                       # the true pose: no trace
+    r.estimated = EstimatedPoseTrace(np.zeros((3, 3)), np.array([np.nan, 0.12, 0.31]))   # NaN: no scale yet
+    assert r.summary()["pose_error_max_m"] == 0.31
+    assert EstimatedPoseTrace(np.zeros((1, 3)), np.array([np.nan])).max_error_m is None
 
 
 def test_string_pulling_recovers_the_straight_line_and_keeps_out_of_walls():

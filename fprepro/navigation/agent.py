@@ -10,8 +10,10 @@ One :class:`NavigationAgent` per method of Table III, all with the same MPPI loc
 - ``slam`` -- *SLAM*: A* on a 2-D occupancy grid built online from the LiDAR (empty at the start,
   unknown cells optimistic), inflated by the robot radius.
 
-Frames: MPPI runs in the odometry frame (metres); global plans are made in the floorplan frame (pixels;
-the SLAM grid in the odometry frame) and moved with the similarity
+Frames: MPPI runs in the egocentric map's frame (metres; the odometry frame, or with ``robot.toml
+[perception] map_frame = "localized"`` the odometry corrected by the localizer's estimate,
+:mod:`fprepro.perception.pipeline`; ``result.odom`` is the pose in it); global plans are made in the
+floorplan frame (pixels; the SLAM grid in the map's frame) and moved with the similarity
 :func:`fprepro.geometry.odometry_to_floorplan` built from the pose source's pose and scale.  A global
 replan happens every ``replan_period`` seconds and, for the graph methods, as soon as the next node of
 the path becomes a floorplan node.  The pose source (truth handed over by the evaluator, or the robot's own

@@ -49,7 +49,7 @@ the end is padded with the last step) before step 5 (:func:`smoothed`).  The sam
 weighted update jagged from step to step; the robot then turns left and right from frame to frame
 (chatter), which costs time and, with the robot's own odometry, is rotation the odometry gets wrong
 (its heading noise grows with the rotation, alpha1).  A polynomial of degree <= ``SG_ORDER`` passes
-unchanged.  ``"none"`` (the default, as [24]): the sequence as updated.
+unchanged (but for the last ``SG_WINDOW // 2`` steps, where the padding is flat).  ``"none"`` (the default, as [24]): the sequence as updated.
 
 Everything is vectorised over the samples (``kernel = "numpy"``, the reference) or scored in one compiled
 pass (``kernel = "numba"``, the default: :mod:`fprepro.navigation.mppi_kernels`); no global state, every draw comes from the
