@@ -71,14 +71,6 @@ def test_sweep_on_dask_equals_the_serial_run(tmp_path):
     assert serial["seeds"] == 2 and all(v["hm3d_1"]["ate_std"] > 0 for v in serial["rows"].values())
 
 
-def test_the_same_seed_gives_byte_identical_table_json(tmp_path):
-    """A table run twice from scratch (no reuse), one scene of Table II in the quick profile."""
-    a, _ = sweep.run_experiment("table2", "quick", 1, 3, SCENE, out=tmp_path / "a.csv")
-    b, _ = sweep.run_experiment("table2", "quick", 1, 3, SCENE, out=tmp_path / "b.csv")
-    assert _bytes(a) == _bytes(b)
-    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
-
-
 def test_reuse_needs_the_same_kit_and_tasks(tmp_path):
     out = tmp_path / "k.csv"
     first, _ = sweep.run_experiment("kidnap", "quick", 1, 0, SCENE, out=out)
@@ -93,9 +85,11 @@ def test_reuse_needs_the_same_kit_and_tasks(tmp_path):
 def test_a_stopped_run_picks_up_from_its_checkpoint(tmp_path):
     """The checkpoint of a run stopped after one task (its last line cut off mid-write): the next run takes
     that task's rows from it (here marked, so a rerun would show) and runs only the rest; another version's
-    checkpoint is never used, and a finished run removes its checkpoint."""
+    checkpoint is never used, and a finished run removes its checkpoint.  The run from scratch at the end gives
+    the first run's table and CSV byte for byte (the same seed, the same bytes)."""
     out = tmp_path / "t.csv"
-    _, rows = sweep.run_experiment("table2", "quick", 1, 0, SCENE, out=out)
+    table, rows = sweep.run_experiment("table2", "quick", 1, 0, SCENE, out=out)
+    first_csv = out.read_bytes()
     tasks = sweep.make_tasks("table2", "quick", 1, 0, SCENE)
     part = sweep.Checkpoint(out.with_name(out.name + ".partial"), sweep.run_version(tasks))
     marked = [{**rows[0], "ate_m": 123.0}]
@@ -109,8 +103,8 @@ def test_a_stopped_run_picks_up_from_its_checkpoint(tmp_path):
     assert any("1/" in line and "checkpoint" in line for line in lines)
     assert not part.path.exists(), "a finished run leaves no checkpoint"
     sweep.Checkpoint(part.path, "another version of the kit").add(0, marked)
-    _, fresh = sweep.run_experiment("table2", "quick", 1, 0, SCENE, out=out)
-    assert fresh == rows
+    fresh_table, fresh = sweep.run_experiment("table2", "quick", 1, 0, SCENE, out=out)
+    assert fresh == rows and _bytes(fresh_table) == _bytes(table) and out.read_bytes() == first_csv
 
 
 def test_swapped_stage_is_never_mistaken_for_the_kit():
