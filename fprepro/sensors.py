@@ -85,7 +85,6 @@ class PerceptionSpec:
     boundary_far_window: float = 0.12          # m: the far cluster of the kit's estimator (perception.boundary)
     occupied_decay: float = 0.0                # log-odds per frame off every occupied cell, with noisy odometry only
     scan_matching: bool = False                # kit: the odometry pose aligned with the map, noisy odometry only
-    map_frame: str = "odometry"                # the map's frame: "odometry" (paper III-B) or "localized" (kit, noisy odometry only)
     kernel: str = "numba"                      # the map's and the outer boundary's kernels: numba, or the numpy reference
 
 
@@ -100,6 +99,7 @@ class NavigationSpec:
     goal_tolerance: float = 0.4        # success: the robot stopped this close to its goal (m): two robot radii
     stop_distance: float = 0.25        # the robot stops when its own pose estimate is this close to the goal (m)
     prune_blocked_edges: bool = True   # kit: drop edges of H the egocentric map shows blocked (False: the paper's H)
+    map_frame: str = "odometry"        # the egocentric map's frame: "odometry" (paper III-B) or "localized" (kit, noisy odometry only)
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,7 @@ def drive(map_frame: str, frames=150, noise=(0.03, 0.005), seed=0, turn_error=0.
     """Circle in the room (3 cm and 0.03 rad a frame); the odometry reports ``turn_error`` more turn (5 %:
     13 degrees off at the end).  The estimate handed to perception: the true pose with seeded noise, in floorplan px."""
     env = load_environment()
-    spec = replace(env.perception, size_xy=12.0, map_frame=map_frame)
-    p = Perception(spec, env.robot, noisy_odometry=True)
+    p = Perception(replace(env.perception, size_xy=12.0), env.robot, noisy_odometry=True, map_frame=map_frame)
     rng = np.random.default_rng(seed)
     true = Pose2D(0.0, 0.0, 0.0)
     for _ in range(frames):
@@ -82,9 +81,9 @@ def test_a_small_offset_is_taken_a_share_per_frame():
 
 def test_the_papers_frame_is_the_default_and_the_localized_one_needs_a_noisy_odometry():
     env = load_environment()
-    assert env.perception.map_frame == "odometry"
-    spec = replace(env.perception, map_frame="localized")
-    assert Perception(spec, env.robot, noisy_odometry=False).frame is None      # true odometry: as given
-    assert Perception(spec, env.robot, noisy_odometry=True).frame is not None
+    assert env.navigation.map_frame == "odometry" and Perception.from_environment(env, True).frame is None
+    localized = replace(env, navigation=replace(env.navigation, map_frame="localized"))
+    assert Perception.from_environment(localized, noisy_odometry=False).frame is None    # true odometry: as given
+    assert Perception.from_environment(localized, noisy_odometry=True).frame is not None
     with pytest.raises(FpreproError, match="unknown map_frame 'map'"):
-        Perception(replace(spec, map_frame="map"), env.robot)
+        Perception(env.perception, env.robot, map_frame="map")

@@ -11,7 +11,7 @@ One :class:`NavigationAgent` per method of Table III, all with the same MPPI loc
   unknown cells optimistic), inflated by the robot radius.
 
 Frames: MPPI runs in the egocentric map's frame (metres; the odometry frame, or with ``robot.toml
-[perception] map_frame = "localized"`` the odometry corrected by the localizer's estimate,
+[navigation] map_frame = "localized"`` the odometry corrected by the localizer's estimate,
 :mod:`fprepro.perception.pipeline`; ``result.odom`` is the pose in it); global plans are made in the
 floorplan frame (pixels; the SLAM grid in the map's frame) and moved with the similarity
 :func:`fprepro.geometry.odometry_to_floorplan` built from the pose source's pose and scale.  A global

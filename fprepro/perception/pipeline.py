@@ -9,7 +9,7 @@ frame (III-B.2, Fig. 5) next to the raw horizontal slice.  Robot side only:
 inputs are observations and the robot's own geometry, never the floorplan's
 scale or the true pose.
 
-The map's frame (``robot.toml [perception] map_frame``, :data:`MAP_FRAMES`):
+The map's frame (``map_frame``, from ``robot.toml [navigation] map_frame``, :data:`MAP_FRAMES`):
 
 - ``odometry`` -- the paper's III-B: each frame is integrated at the odometry pose as given.  With the
   robot's own odometry its heading drifts (20-35 degrees over a long route at alpha1 = 0.05), and a wall seen
@@ -111,6 +111,7 @@ class Perception:
     gvd: GVDMethod = brushfire_gvd      # the waypoint subgraph's GVD method, the floorplan's by default
     odom: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
     noisy_odometry: bool = False        # the robot's own odometry: occupied_decay, scan_matching, map_frame apply
+    map_frame: str = "odometry"         # the map's frame (see the module docstring; robot.toml [navigation])
     map: EgocentricMap = field(init=False)
     frame: LocalizedFrame | None = field(init=False, default=None)   # map_frame localized (noisy odometry only)
     matched_frames: int = 0             # frames whose odometry pose scan matching corrected
@@ -120,10 +121,10 @@ class Perception:
     def __post_init__(self):
         decay = self.spec.occupied_decay if self.noisy_odometry else 0.0
         self.map = EgocentricMap(self.spec, (self.robot.floor_clearance, self.robot.height), decay)
-        if self.spec.map_frame not in MAP_FRAMES:
-            raise FpreproError(f"unknown map_frame {self.spec.map_frame!r} (robot.toml [perception]); use "
+        if self.map_frame not in MAP_FRAMES:
+            raise FpreproError(f"unknown map_frame {self.map_frame!r} (robot.toml [navigation]); use "
                                f"{' or '.join(MAP_FRAMES)}")
-        if self.noisy_odometry and self.spec.map_frame == "localized":
+        if self.noisy_odometry and self.map_frame == "localized":
             self.frame = LocalizedFrame()
 
     def placed(self, odom: Pose2D) -> Pose2D:
@@ -140,7 +141,7 @@ class Perception:
     def from_environment(cls, env, noisy_odometry: bool = False) -> "Perception":
         """From anything with ``perception`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`);
         ``noisy_odometry``: the robot drives on its own odometry, not the evaluator's true increments."""
-        return cls(env.perception, env.robot, noisy_odometry=noisy_odometry)
+        return cls(env.perception, env.robot, noisy_odometry=noisy_odometry, map_frame=env.navigation.map_frame)
 
     def boundaries(self, cloud: PointCloud) -> tuple[Scan, Scan]:
         """Outer boundary and raw slice of one frame (sensor frame, metres)."""
