@@ -6,6 +6,7 @@ from fprepro.errors import FpreproError
 from fprepro.experiments.gallery import (HM3D_MAPS, SHEET_SEEDS, ftg_counts, gallery_markdown, gallery_plans, gallery_table,
                                   passage_scale)
 from fprepro.localization.dataset import DatasetConfig
+from helpers import cli_main
 
 
 def test_a_corridor_of_40_px_gets_the_scale_of_a_1_05_m_passage():
@@ -48,8 +49,6 @@ def test_the_table_averages_its_rows_and_shows_every_plan():
 
 
 def test_the_gallery_command_refuses_an_unknown_plan_with_one_line_and_exit_2():
-    import subprocess
-    import sys
-    p = subprocess.run([sys.executable, "-m", "fprepro", "gallery", "--plans", "hm3d_1"], capture_output=True, text=True)
+    p = cli_main("gallery", "--plans", "hm3d_1")
     assert p.returncode == 2 and "unknown gallery plan(s) hm3d_1" in p.stderr
     assert len([line for line in p.stderr.splitlines() if line.startswith("error:")]) == 1

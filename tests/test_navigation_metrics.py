@@ -7,7 +7,7 @@ from fprepro.errors import FpreproError
 from fprepro.eval.navigation import EstimatedPoseTrace, RouteResult, metrics, spl, string_pulled
 from fprepro.navigation.agent import NavigationAgent
 from fprepro.sim.config import load_environment
-from helpers import run_cli
+from helpers import cli_main, run_cli
 
 
 def route(success, path, shortest):
@@ -56,7 +56,7 @@ def test_agent_refuses_an_unknown_method():
 def test_navigate_cli_refuses_bad_input_with_one_line():
     for bad in (["--scene", "nope"], ["--scene", "hm3d_1", "--pose", "guessed"], ["--scene", "hm3d_1", "--routes", "0"],
                 ["--floorplan", "hm3d_1"]):
-        p = run_cli("navigate", *bad)
+        p = cli_main("navigate", *bad)
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, (bad, p.stderr)
 
 

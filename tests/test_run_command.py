@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fprepro.experiments.user_plan import BAND_M, route_band
-from helpers import run_cli
+from helpers import cli_main, run_cli
 
 
 def _flat(path, scale_px: int = 1):
@@ -36,7 +36,7 @@ def test_the_route_band_is_5_to_12_m_shrunk_with_the_plans_free_extent(extent_m,
 def test_run_refuses_a_plan_without_a_route_and_writes_nothing(tmp_path):
     plan = _flat(tmp_path / "flat.png")
     out = tmp_path / "runs" / "tiny"
-    p = run_cli("run", "--floorplan", plan, "--meters-per-pixel", "0.004", "--goals", "2", "--out", out)
+    p = cli_main("run", "--floorplan", plan, "--meters-per-pixel", "0.004", "--goals", "2", "--out", out)
     lines = (p.stdout + p.stderr).strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
     assert "no route" in lines[0] and "--meters-per-pixel" in lines[0], lines
