@@ -61,7 +61,9 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole command line; the benchmarks' modules (which load the simulator) are imported only when
+    ``argv`` asks for ``bench`` (``None``: build everything), so every other command and its errors start fast."""
     parser = OneLineParser(prog="python -m fprepro", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
@@ -72,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
                            description="Benchmarks: our code and a peer timed in one run; medians of repeats.")
     bench_sub = bench.add_subparsers(dest="target", required=True, metavar="TARGET")
     for target, name in BENCH_MODULES.items():
+        if argv is not None and argv[:1] != ["bench"]:
+            break
         mod = _optional_module(name)
         if mod is None:
             continue
@@ -83,7 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -17,7 +17,7 @@ from fprepro.experiments import sweep
 from fprepro.paths import REPO
 
 DASK = Path(sys.executable).with_name("dask")        # the project's .venv
-SWEEP = ("--experiment", "kidnap")                   # the smallest sweep: 9 replays of 3 scenes' recordings
+SWEEP = ("--experiment", "kidnap", "--scenes", "hm3d_1")   # a small sweep: 3 replays of one scene's recording
 START_S, SWEEP_S, STOP_S = 60, 600, 20               # bounded waits: a start, a sweep, a shutdown
 
 
@@ -99,6 +99,6 @@ def test_sweep_on_a_command_line_cluster_writes_the_local_clusters_csv(cluster, 
     stamps = [p.with_name(p.name + ".version").read_text() for p in (on_cluster, local)]
     assert stamps[0] == stamps[1], "the kit changed between the two runs (an edit in the checkout): run it again"
     assert on_cluster.read_bytes() == local.read_bytes()
-    assert len(on_cluster.read_text().splitlines()) == 1 + 9, "a header and the sweep's nine episodes"
+    assert len(on_cluster.read_text().splitlines()) == 1 + 3, "a header and the sweep's three episodes"
     with pytest.raises(FpreproError, match="restart them after an edit"):      # a worker of another kit version
         client.submit(sweep._worker_prepared, "hm3d:hm3d_1", "another version of the kit", pure=False).result()

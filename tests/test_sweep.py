@@ -61,10 +61,15 @@ def test_tidy_csv_round_trips_exactly(tmp_path):
     assert back == rows and back[0]["spl"] == 0.1 + 0.2 and back[0]["param"] is None
 
 
+TWO_ROWS = ["AMCL (s=1.0)", "Ours (kit: outlier floor + sensor resetting)"]      # one of each filter
+
+
 def test_sweep_on_dask_equals_the_serial_run(tmp_path):
-    """Table II on one scene, two seeds: serially, then on a 2-worker LocalCluster, then from the CSV."""
-    serial, rows = sweep.run_experiment("table2", "quick", 2, 0, SCENE, workers=1, out=tmp_path / "serial.csv")
-    dask, dask_rows = sweep.run_experiment("table2", "quick", 2, 0, SCENE, workers=2, out=tmp_path / "dask.csv")
+    """Two rows of Table II on one scene, two seeds: serially, then on a 2-worker LocalCluster, then from the CSV."""
+    serial, rows = sweep.run_experiment("table2", "quick", 2, 0, SCENE, workers=1, out=tmp_path / "serial.csv",
+                                        rows=TWO_ROWS)
+    dask, dask_rows = sweep.run_experiment("table2", "quick", 2, 0, SCENE, workers=2, out=tmp_path / "dask.csv",
+                                           rows=TWO_ROWS)
     assert dask_rows == rows
     from_csv = sweep.table_from_rows("table2", sweep.read_csv(tmp_path / "dask.csv")) | {"root_seed": 0}
     assert _bytes(dask) == _bytes(serial) == _bytes(from_csv)
@@ -121,6 +126,6 @@ def test_swapped_stage_is_never_mistaken_for_the_kit():
 
 def test_sweep_command_line_rejects_bad_arguments_in_one_line():
     for args, msg in ((["--seeds", "0"], "--seeds"), (["--workers", "0"], "--workers"), (["--out", "x.txt"], ".csv"),
-                      (["--design", "full"], "--design")):
+                      (["--design", "full"], "--design"), (["--scenes", "nope"], "unknown scene")):
         p = cli_main("sweep", "--experiment", "scale", *args)
         assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -12,7 +12,6 @@ import networkx as nx
 import numpy as np
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.figures import save_ftg_figure
 from fprepro.floorplan.interpreter import InterpreterConfig, interpret
 from fprepro.floorplan.sources import SOURCE_HELP, add_reader_argument, open_floorplan, reader_source
 from fprepro.floorplan.wall_respect import WallRespect, wall_respect
@@ -52,6 +51,7 @@ def _write_outputs(result, folder: Path, respect: WallRespect | None) -> None:
     np.savez_compressed(folder / "scans.npz", ranges=result.ranges.astype(np.float32),
                         nodes=np.array(list(result.graph.nodes)), xy=result.ftg.node_xy(),
                         max_range=result.max_range, unit="px")
+    from fprepro.floorplan.figures import save_ftg_figure   # matplotlib: only when a figure is drawn, not for --help
     save_ftg_figure(result, folder / "graph.png")
 
 

@@ -109,15 +109,17 @@ def _check_localize_args(args) -> None:
 
 
 def run_localize(args) -> int:
+    from fprepro.sim.config import load_environment   # the scene catalogue: bad input is refused before torch loads
+    _check_localize_args(args)
+    env = load_environment()
+    if args.scene:
+        env.scene(args.scene)
     from fprepro.eval.localization import (PROFILE_FRAMES, run_method, scene_route,   # heavy: torch, pybullet
                                            setup_scene)
     from fprepro.eval.recording import user_route_spec
     from fprepro.geometry import check_scale
     from fprepro.localization.amcl import AmclConfig
     from fprepro.localization.encoder import load_encoder
-    from fprepro.sim.config import load_environment
-    _check_localize_args(args)
-    env = load_environment()
     if args.scene:
         spec = scene_route(args.scene, args.profile, args.seed, env, kidnap_at_s=args.kidnap_at)
     else:

@@ -40,17 +40,18 @@ def run_navigate(args) -> int:
     if args.routes is not None and args.routes < 1:
         raise FpreproError(f"--routes must be at least 1, got {args.routes}")
     check_world_arguments(args)
+    from fprepro.sim.config import load_environment   # the scene catalogue: bad input is refused before pybullet loads
+    env = load_environment()
+    if args.scene:
+        env.scene(args.scene)
     # heavy (pybullet): loaded only when the command runs
     from fprepro.eval.navigation import PROFILE_ROUTES, metrics, run_episodes, scene_routes
     from fprepro.experiments.user_plan import plan_goals
     from fprepro.floorplan.interpreter import interpret
     from fprepro.floorplan.sources import open_floorplan
     from fprepro.geometry import check_scale
-    from fprepro.sim.config import load_environment
-    env = load_environment()
     n = args.routes or PROFILE_ROUTES[args.profile]
     if args.scene:
-        env.scene(args.scene)
         routes = scene_routes(args.scene, "full", env, args.route_set)[:n]
         scene = args.scene
     else:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 
-from fprepro.eval.perception import evaluate_perception
 from fprepro.floorplan.sources import SOURCE_HELP, open_floorplan
 from fprepro.geometry import check_scale
 
@@ -37,6 +36,7 @@ def add_commands(sub) -> None:
 def run_perceive(args) -> int:
     scale = check_scale(args.sim_scale)
     plan = open_floorplan(args.floorplan, args.threshold)
+    from fprepro.eval.perception import evaluate_perception   # heavy: pybullet, the LiDAR; only when it runs
     report = evaluate_perception(plan, scale, args.poses, args.seed, args.clutter)
     if args.json:
         print(json.dumps(report))

@@ -1,7 +1,7 @@
 """``python -m fprepro sweep``: an experiment's episodes as independent tasks on Dask (:mod:`fprepro.experiments.sweep`).
 
 ``sweep --experiment table2|table3|scale|kidnap|discrepancy [--profile quick|full] [--seeds N] [--root-seed R]
-[--design quick|full] [--scheduler ADDRESS] [--workers W] [--out FILE]`` writes the tidy CSV (one row per episode) to ``FILE``
+[--scenes SCENE ...] [--design quick|full] [--scheduler ADDRESS] [--workers W] [--out FILE]`` writes the tidy CSV (one row per episode) to ``FILE``
 (default ``results/sweeps/EXPERIMENT_PROFILE_seedsN_rootR.csv``), the table computed from it beside it as
 JSON, and for ``scale`` and ``kidnap`` its figure under ``results/figures/``.
 """
@@ -25,6 +25,8 @@ def add_commands(sub) -> None:
     p.add_argument("--profile", choices=("quick", "full"), default="quick")
     p.add_argument("--seeds", type=int, default=1, metavar="N")
     p.add_argument("--root-seed", dest="root", type=int, default=0, metavar="R")
+    p.add_argument("--scenes", nargs="+", default=None, metavar="SCENE",
+                   help="only these catalogue scenes (default: the experiment's; the file name says which)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing cluster, e.g. tcp://host:8786")
     p.add_argument("--workers", type=int, default=cores(), metavar="W", help="LocalCluster worker processes (default: "
                    f"one per core, {cores()} here); "
@@ -47,12 +49,12 @@ def run_sweep(args) -> int:
         raise FpreproError(f"--design is the discrepancy sweep's (its worlds); {args.experiment} has none")
     from fprepro.experiments import sweep   # heavy: torch, pybullet, dask
     t0 = time.time()
-    table, rows = sweep.run_experiment(args.experiment, args.profile, args.seeds, args.root, None, args.workers,
+    table, rows = sweep.run_experiment(args.experiment, args.profile, args.seeds, args.root, args.scenes, args.workers,
                                        args.scheduler, progress=True, out=args.out, design=args.design)
     table["seconds"] = round(time.time() - t0, 1)
     table["workers"] = "scheduler " + args.scheduler if args.scheduler else args.workers
     csv_path = Path(args.out) if args.out else sweep.run_csv(args.experiment, args.profile, args.seeds, args.root,
-                                                             design=args.design)
+                                                             design=args.design, scenes=args.scenes)
     csv_path.with_suffix(".json").write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
     figure = sweep.write_figure(args.experiment, table)
     print(f"{args.experiment}: {len(rows)} episode rows in {table['seconds']:.0f} s "

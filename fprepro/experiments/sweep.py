@@ -103,6 +103,9 @@ def episode_seeds(n: int, root: int = 0) -> list[int]:
 def experiment_scenes(experiment: str, profile: str, env: Environment, scenes=None,
                       design: str | None = None) -> tuple[str, ...]:
     if scenes:
+        unknown = [sc for sc in scenes if sc not in env.scenes]
+        if unknown:
+            raise FpreproError(f"unknown scene(s) {', '.join(unknown)}; the catalogue has {', '.join(sorted(env.scenes))}")
         return tuple(scenes)
     if experiment == "table2":
         return tuple(env.evaluation_scenes) + tuple(env.standin_scenes)
@@ -763,11 +766,11 @@ def design_tag(profile: str, design: str | None) -> str:
 
 
 def run_csv(experiment: str, profile: str, seeds: int, root: int = 0, swapped: str = "", rows=None,
-            design: str | None = None) -> Path:
-    """The tidy CSV of a run (:func:`result_paths`, tagged by a swapped stage, the rows and a discrepancy
-    design that is not the profile's)."""
+            design: str | None = None, scenes=None) -> Path:
+    """The tidy CSV of a run (:func:`result_paths`, tagged by a swapped stage, the rows, a discrepancy
+    design that is not the profile's and the scenes, when not the experiment's own)."""
     tag = "-".join(filter(None, [swapped, config_hash(sorted(rows))[:6] if rows is not None else "",
-                                 design_tag(profile, design)]))
+                                 design_tag(profile, design), "+".join(scenes) if scenes else ""]))
     return result_paths(experiment, profile, seeds, root, tag)[0]
 
 
@@ -789,7 +792,7 @@ def run_experiment(experiment: str, profile: str = "quick", seeds: int = 1, root
         raise FpreproError("a swapped stage (SetupCache with its own encoder, interpreter or environment) runs "
                            "in this process only; use workers=1")
     tasks = make_tasks(experiment, profile, seeds, root, scenes, cache.env if cache is not None else None, rows, design)
-    csv_path = Path(out) if out else run_csv(experiment, profile, seeds, root, swapped, rows, design)
+    csv_path = Path(out) if out else run_csv(experiment, profile, seeds, root, swapped, rows, design, scenes)
     stamp = csv_path.with_name(csv_path.name + ".version")
     version = run_version(tasks, swapped)
     if reuse and keep is None and csv_path.exists() and stamp.exists() and stamp.read_text() == version:
