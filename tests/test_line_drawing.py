@@ -46,6 +46,20 @@ def test_a_swing_arc_leaves_its_doorway_open(sheet):
             assert free[cy - 2:cy + 3, cx - 2:cx + 3].all(), f"door {x0, y0, x1, y1} closed"
 
 
+def test_a_doorway_keeps_its_drawn_width(sheet):
+    """The read walls end where their strokes do (no anti-aliased fringe, no one-pixel shift): every interior
+    doorway as wide as the sheet's known free space has it, and the free space as a whole within 1 % of it."""
+    c, free = sheet
+    bx0, by0, bx1, by1 = c.building
+    width_true, width_read = (2 * ndimage.distance_transform_edt(f) for f in (c.free, free))
+    for x0, y0, x1, y1 in c.doors:
+        cx, cy = (x0 + x1) // 2, (y0 + y1) // 2
+        if bx0 < x0 and x1 <= bx1 and by0 < y0 and y1 <= by1:
+            window = np.s_[cy - 1:cy + 2, cx - 1:cx + 2]
+            assert width_read[window].max() >= width_true[window].max() - 0.5, f"door {x0, y0, x1, y1} narrowed"
+    assert (free ^ c.free).sum() <= 0.01 * c.free.sum()
+
+
 def test_a_room_number_leaves_no_obstacle(sheet):
     c, free = sheet
     for x0, y0, x1, y1 in c.labels:

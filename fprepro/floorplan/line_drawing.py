@@ -25,7 +25,10 @@ module is the classical pipeline a kit without labelled drawings can run:
    fills the space between a wall's two lines (and between the treads of a hatched stair), then an opening
    with a disk of diameter ``(s + t_b) / 2`` keeps what is band-thick: the walls.  What it removes are
    single strokes -- **door leaves and swing arcs** (their doorways open), furniture outlines, the atrium's
-   cross, terrain contours and site lines;
+   cross, terrain contours and site lines.  Both disks have odd diameters (centred: nothing shifts), and a
+   band's faces lose the anti-aliased fringe of its strokes -- ink under half covered (:func:`half_covered`)
+   -- so a wall ends where its outline's stroke does and a doorway keeps its drawn width (the fringe and an
+   even disk's one-pixel shift took 2 px off every door: 0.96 m doors read as 0.88 m at 0.04 m/px);
 5. **the exterior cut away**: free space reached from the sheet's edge through passages wider than
    ``2 x`` :data:`DOOR_WALLS` ``x t_b`` (wider than a door) is outside the building's outer wall and not free;
    the building's outline need not be closed (exterior doors, entrances);
@@ -97,11 +100,19 @@ def block_size(shape: tuple[int, int]) -> int:
     return max(15, int(max(shape) / 32) | 1)
 
 
+def paper_level(light: np.ndarray) -> np.ndarray:
+    """The paper's grey level round each pixel: the brightest of the lightly smoothed image in the
+    :func:`block_size` square (float32)."""
+    smooth = cv2.GaussianBlur(light.astype(np.float32), (0, 0), 1.0)
+    return cv2.dilate(smooth, np.ones((block_size(light.shape),) * 2, np.uint8))
+
+
 def ink_mask(light: np.ndarray) -> np.ndarray:
-    """Ink by local contrast: darker than the mean of the :func:`block_size` square round it by :data:`CONTRAST`."""
+    """Ink by local contrast: darker than the paper round it (:func:`paper_level`) by :data:`CONTRAST` grey
+    levels, or :data:`NOISE_SIGMAS` times the paper's grain if more."""
     light = light.astype(np.float32)
     smooth = cv2.GaussianBlur(light, (0, 0), 1.0)
-    paper = cv2.dilate(smooth, np.ones((block_size(light.shape),) * 2, np.uint8))
+    paper = paper_level(light)
     residual = light - smooth
     noise = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))     # the paper's grain (MAD)
     return light < paper - max(CONTRAST, NOISE_SIGMAS * noise)
@@ -122,7 +133,9 @@ def _mode(lengths: np.ndarray) -> int:
 
 
 def _disk(d: int) -> np.ndarray:
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max(1, d),) * 2)
+    """A disk of diameter ``d`` rounded up to odd: centred on its middle pixel, so a closing or an opening
+    with it shifts nothing (OpenCV anchors an even kernel off-centre, moving every face one pixel)."""
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max(1, d) | 1,) * 2)
 
 
 def _bands(ink: np.ndarray, stroke: int, spacing: int) -> tuple[np.ndarray, np.ndarray]:
@@ -134,6 +147,21 @@ def _bands(ink: np.ndarray, stroke: int, spacing: int) -> tuple[np.ndarray, np.n
     opened = cv2.morphologyEx(closed.astype(np.uint8), cv2.MORPH_OPEN,
                               _disk(int((3 * stroke + spacing) / 2 + 0.5))).astype(bool)
     return closed, opened
+
+
+def half_covered(light: np.ndarray, ink: np.ndarray, stroke: int) -> np.ndarray:
+    """The ink a stroke covers at least half: no lighter than halfway between the paper and the darkest ink
+    within a stroke width (an anti-aliased line's fringe, a quarter covered, is not)."""
+    light = light.astype(np.float32)
+    darkest = cv2.erode(light, np.ones((2 * stroke + 1,) * 2, np.uint8))
+    return ink & (light <= 0.5 * (paper_level(light) + darkest))
+
+
+def _peel_fringe(walls: np.ndarray, ink: np.ndarray, core: np.ndarray) -> np.ndarray:
+    """Step 4's bands without the anti-aliased fringe on their faces: a face pixel that is ink but under half
+    covered is free (the wall ends where its outline's stroke does, so a doorway keeps its drawn width)."""
+    face = walls & ~cv2.erode(walls.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    return walls & ~(face & ink & ~core)
 
 
 def _run_table(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -232,11 +260,13 @@ def _outside(walls: np.ndarray, band: int) -> np.ndarray:
 
 def read_line_drawing(image: np.ndarray) -> tuple[np.ndarray, LineDrawingReport]:
     """The free-space mask of a line drawing (grey or BGR image) and what the reader did (module docstring)."""
-    ink = ink_mask(lightness(image))
+    light = lightness(image)
+    ink = ink_mask(light)
     m = measure_lines(ink)
     open_d = int((3 * m.stroke_px + m.spacing_px) / 2 + 0.5)
     text, objects = _text_and_objects(ink, m.band_px, open_d)
     closed, walls = _bands((ink & ~text) | objects, m.stroke_px, m.spacing_px)
+    walls = _peel_fringe(walls, ink, half_covered(light, ink, m.stroke_px))
     outside = _outside(walls, m.band_px)
     free = ~walls & ~outside
     labels, n = ndimage.label(free)
