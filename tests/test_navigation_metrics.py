@@ -110,7 +110,9 @@ def test_an_agent_without_a_scale_estimate_turns_on_the_spot():
 
 
 def test_the_same_seed_gives_the_same_episode_byte_for_byte():
-    args = ("navigate", "--scene", "hm3d_1", "--method", "ours", "--routes", "1", "--seed", "3", "--json")
+    # a small generated plan in its seeded cluttered world (the closed loop as on hm3d_1, a third of the drive)
+    args = ("navigate", "--floorplan", "generated:3", "--meters-per-pixel", "0.03", "--method", "ours", "--routes", "1",
+            "--seed", "3", "--json")
     a, b = run_cli(*args), run_cli(*args)
     assert a.returncode == 0, a.stderr
     assert a.stdout == b.stdout and '"success": true' in a.stdout, (a.stdout, b.stdout)
