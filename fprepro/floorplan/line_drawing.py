@@ -26,9 +26,10 @@ module is the classical pipeline a kit without labelled drawings can run:
    with a disk of diameter ``(s + t_b) / 2`` keeps what is band-thick: the walls.  What it removes are
    single strokes -- **door leaves and swing arcs** (their doorways open), furniture outlines, the atrium's
    cross, terrain contours and site lines.  Both disks have odd diameters (centred: nothing shifts), and a
-   band's faces lose the anti-aliased fringe of its strokes -- ink under half covered (:func:`half_covered`)
-   -- so a wall ends where its outline's stroke does and a doorway keeps its drawn width (the fringe and an
-   even disk's one-pixel shift took 2 px off every door: 0.96 m doors read as 0.88 m at 0.04 m/px);
+   band's faces are peeled down to its strokes' half-covered ink (:func:`half_covered`; the anti-aliased
+   fringe and the paper the closing filled into room corners go), so a wall ends where its outline's stroke
+   does and a doorway keeps its drawn width (the fringe and an even disk's one-pixel shift took 2 px off
+   every door: 0.96 m doors read as 0.88 m at 0.04 m/px);
 5. **the exterior cut away**: free space reached from the sheet's edge through passages wider than
    ``2 x`` :data:`DOOR_WALLS` ``x t_b`` (wider than a door) is outside the building's outer wall and not free;
    the building's outline need not be closed (exterior doors, entrances);
@@ -157,11 +158,19 @@ def half_covered(light: np.ndarray, ink: np.ndarray, stroke: int) -> np.ndarray:
     return ink & (light <= 0.5 * (paper_level(light) + darkest))
 
 
-def _peel_fringe(walls: np.ndarray, ink: np.ndarray, core: np.ndarray) -> np.ndarray:
-    """Step 4's bands without the anti-aliased fringe on their faces: a face pixel that is ink but under half
-    covered is free (the wall ends where its outline's stroke does, so a doorway keeps its drawn width)."""
-    face = walls & ~cv2.erode(walls.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    return walls & ~(face & ink & ~core)
+def _peel_faces(walls: np.ndarray, core: np.ndarray, layers: int) -> np.ndarray:
+    """Step 4's bands down to their strokes: face pixels that are not half-covered ink (:func:`half_covered`:
+    an anti-aliased fringe, or paper the closing filled into a room's corner) are free, up to ``layers``
+    times.  The wall ends where its outline's stroke does: a doorway keeps its drawn width, a corner its
+    square."""
+    walls = walls.copy()
+    for _ in range(layers):
+        face = walls & ~cv2.erode(walls.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        peel = face & ~core
+        if not peel.any():
+            break
+        walls &= ~peel
+    return walls
 
 
 def _run_table(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -266,7 +275,7 @@ def read_line_drawing(image: np.ndarray) -> tuple[np.ndarray, LineDrawingReport]
     open_d = int((3 * m.stroke_px + m.spacing_px) / 2 + 0.5)
     text, objects = _text_and_objects(ink, m.band_px, open_d)
     closed, walls = _bands((ink & ~text) | objects, m.stroke_px, m.spacing_px)
-    walls = _peel_fringe(walls, ink, half_covered(light, ink, m.stroke_px))
+    walls = _peel_faces(walls, half_covered(light, ink, m.stroke_px), m.spacing_px + 2)    # the closing's reach
     outside = _outside(walls, m.band_px)
     free = ~walls & ~outside
     labels, n = ndimage.label(free)
