@@ -132,7 +132,7 @@ def test_a_recording_of_a_line_or_solid_source_follows_its_file(tmp_path):
 def test_interpret_writes_the_wall_respect_and_takes_a_reader(tmp_path, capsys):
     """interpret on a CAD sheet: graph.json's graph.wall_respect as printed; --reader with --no-cleanup: exit 2,
     nothing written; run and interpret name a plan the same way (sources.reader_source)."""
-    c = cad_sheet(cad_plans([SEED], height=340, width=480, rooms=5)[0], SEED)       # small: 0/41 edges through walls
+    c = cad_sheet(cad_plans([SEED], height=340, width=480, rooms=5)[0], SEED)       # small: 0/22 edges through walls
     path = tmp_path / "cad.png"
     cv2.imwrite(str(path), c.image)
     assert main(["interpret", str(path), "--out", str(tmp_path / "a"), "--beams", "8"]) == 0
