@@ -24,6 +24,7 @@ from pathlib import Path
 from fprepro.console import add_table_arguments, run_table_command
 from fprepro.errors import FpreproError
 from fprepro.eval.trajectory import write_tum
+from fprepro.geometry import check_scale
 from fprepro.floorplan.sources import SOURCE_HELP, add_world_arguments, check_world_arguments, open_floorplan
 from fprepro.paths import DATA, results_dir
 
@@ -100,6 +101,8 @@ def _check_localize_args(args) -> None:
     if args.scale is not None and not args.scale > 0:
         raise FpreproError(f"--scale must be a positive multiple of the true scale, got {args.scale}")
     check_world_arguments(args)
+    if args.floorplan:
+        check_scale(args.sim_scale)          # before the simulator loads: one line, nothing else printed
     if args.kidnap_at is not None and not args.kidnap_at > 0:
         raise FpreproError(f"--kidnap-at must be a positive time in seconds, got {args.kidnap_at}")
     if args.method == "ours" and args.recovery is not None:
@@ -117,7 +120,6 @@ def run_localize(args) -> int:
     from fprepro.eval.localization import (PROFILE_FRAMES, run_method, scene_route,   # heavy: torch, pybullet
                                            setup_scene)
     from fprepro.eval.recording import user_route_spec
-    from fprepro.geometry import check_scale
     from fprepro.localization.amcl import AmclConfig
     from fprepro.localization.encoder import load_encoder
     if args.scene:
