@@ -24,3 +24,9 @@ def test_every_local_link_of_readme_and_docs_exists():
             if "://" in target:
                 continue
             assert (page.parent / target).exists(), f"{page.name} links to a missing {target}"
+
+
+def test_the_readme_names_no_commit():
+    """Measurements and their commits live in docs/results.md; the front page quotes the block without one."""
+    text = (ROOT / "README.md").read_text()
+    assert not re.search(r"\bcommit [0-9a-f]{7,40}\b|\b[0-9a-f]{10,40}\b", text), "README names a commit"
