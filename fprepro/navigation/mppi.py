@@ -61,7 +61,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
-from scipy.signal import savgol_coeffs
 from scipy.spatial import cKDTree
 
 from fprepro.errors import FpreproError
@@ -251,9 +250,10 @@ def smoothed(controls: np.ndarray, history: np.ndarray, window: int = SG_WINDOW,
     past = np.asarray(history, float).reshape(-1, u.shape[1])[-half:]
     past = np.vstack([np.repeat(u[:1] if not len(past) else past[:1], half - len(past), axis=0), past])
     padded = np.vstack([past, u, np.repeat(u[-1:], half, axis=0)])
+    from scipy.signal import savgol_coeffs   # scipy.signal costs ~1 s to import; only the smoothing switch needs it
     c = savgol_coeffs(window, order, use="dot")
     idx = np.arange(len(u))[:, None] + np.arange(window)[None, :]
-    return np.einsum("tw,twd->td", np.broadcast_to(c, idx.shape), padded[idx])
+    return np.einsum("w,twd->td", c, padded[idx])
 
 
 def _heading_error(states: np.ndarray, target: np.ndarray, near: float = HEADING_NEAR_M) -> np.ndarray:
