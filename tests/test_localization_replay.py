@@ -58,3 +58,16 @@ def test_localize_cli_refuses_bad_input_with_one_line():
                 ["--scene", "hm3d_9", "--recovery-alphas", "0.001", "0.1"]):
         p = cli_main("localize", *bad)
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, (bad, p.stderr)
+
+
+def test_batched_retrieval_of_a_recording_is_frame_by_frames(setup):
+    """The replay encodes every frame's outer boundary in one batch (SceneSetup.hypotheses): the same top-K nodes
+    and references as the robot's one frame at a time, scores to float rounding."""
+    from fprepro.localization.localizer import ScalelessLocalizer
+    loc = ScalelessLocalizer(setup.prepared, load_encoder())
+    outers = [setup.rec.robot.outer_scan(i) for i in range(len(setup.rec.robot))]
+    batched = loc.retrieve_all(outers)
+    for outer, many in zip(outers, batched):
+        one = loc.retrieve(outer)
+        assert [(n, r) for n, _, r in one] == [(n, r) for n, _, r in many]
+        assert np.allclose([s for _, s, _ in one], [s for _, s, _ in many], atol=1e-5)

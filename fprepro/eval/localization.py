@@ -151,8 +151,8 @@ class SceneSetup:
         name = "_paper_hypotheses" if paper_boundary else "_hypotheses"
         if getattr(self, name) is None:
             loc = ScalelessLocalizer(self.prepared, encoder)
-            setattr(self, name, [loc.hypotheses(self.rec.robot.outer_scan(i, paper_boundary))
-                                 for i in range(len(self.rec.robot))])
+            outers = [self.rec.robot.outer_scan(i, paper_boundary) for i in range(len(self.rec.robot))]
+            setattr(self, name, [loc.fit(o, r) for o, r in zip(outers, loc.retrieve_all(outers))])
         return getattr(self, name)
 
 

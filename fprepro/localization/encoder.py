@@ -24,6 +24,7 @@ from fprepro.scan import Scan, scan_images
 WEIGHTS = DATA / "encoder.pt"
 CARD = DATA / "encoder_card.json"
 SMALL_BATCH = 4             # batches up to this size are embedded on one intra-op thread
+BATCH = 32                  # images per forward pass: on a CPU core, 32 cost a third of one at a time each, 256 more
 
 
 class TorchScanEncoder:
@@ -34,7 +35,7 @@ class TorchScanEncoder:
     pass them for any other module.
     """
 
-    def __init__(self, model: torch.nn.Module, size: int | None = None, dim: int | None = None, batch: int = 256):
+    def __init__(self, model: torch.nn.Module, size: int | None = None, dim: int | None = None, batch: int = BATCH):
         config = getattr(model, "config", None)
         size = size if size is not None else getattr(config, "size", None)
         dim = dim if dim is not None else getattr(config, "embedding", None)

@@ -139,6 +139,12 @@ class ScalelessLocalizer:
             prefetch(outer)
         return fp.index.top_references(self.encoder.embed_scans([outer])[0], fp.config.k)
 
+    def retrieve_all(self, outers: list[Scan]) -> list[list[tuple]]:
+        """:meth:`retrieve` of many outer boundaries at once (a replay of a recording): one batched
+        encoding, the same top-K as frame by frame to float rounding of the embeddings."""
+        fp = self.floorplan
+        return [fp.index.top_references(e, fp.config.k) for e in self.encoder.embed_scans(outers)]
+
     def fit(self, outer: Scan, retrieved: list[tuple]) -> list[PoseHypothesis]:
         """III-C.2: the accepted similarity poses of the retrieved nodes."""
         fp = self.floorplan
