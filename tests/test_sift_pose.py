@@ -134,6 +134,11 @@ def test_node_attributes_and_candidates(free):
     d = g.nodes["a"]
     assert d["sift_uv"].shape[1] == 2 and d["sift_desc"].shape == (len(d["sift_uv"]), 128)
     assert len(d["region_sift"]) == 2 and "region_sift" not in g.nodes["b"]
+    assert d["region_sift"].detected == 0                 # region features wait for a retrieval to ask
+    (_, _, _, ref1), = [(c.node, c.xy, c.score, c.features) for c in node_candidates(g, [("a", 0.9, 1)])]
+    eager = scan_features(reference(free, P - OFFSET), config)
+    assert d["region_sift"].detected == 1 and np.array_equal(ref1.keypoints, eager.keypoints)
+    assert np.array_equal(ref1.descriptors, eager.descriptors)
     fresh = scan_features(reference(free, P), config)
     assert np.array_equal(d["sift_uv"], fresh.keypoints) and d["sift_ppu"] == pytest.approx(fresh.pixels_per_unit)
     cands = node_candidates(g, [("a", 0.9), ("b", 0.1)])

@@ -310,6 +310,31 @@ def _stored_scans(graph: nx.Graph, nodes: list, free: np.ndarray, beams: int) ->
     return [s[0] for s in scans], [s[1:] for s in scans]
 
 
+class RegionFeatures:
+    """A node's region references' SIFT features ``(uv, desc, ppu, scan)``, detected on first use and kept.
+
+    A floorplan has some thirty references per node (thousands in all) and a route retrieves a few hundred
+    of them, so the detection waits for a retrieval to ask (:func:`_reference`); ``features[r]`` is
+    :func:`scan_features` of ``scans[r]``, the same whenever it is computed.  Pickles with what it has."""
+
+    def __init__(self, scans: Sequence[Scan], config: SiftConfig):
+        self.scans, self.config, self._done = list(scans), config, {}
+
+    def __len__(self) -> int:
+        return len(self.scans)
+
+    def __getitem__(self, r: int) -> tuple:
+        if r not in self._done:
+            f = scan_features(self.scans[r], self.config)
+            self._done[r] = (f.keypoints, f.descriptors, f.pixels_per_unit, self.scans[r])
+        return self._done[r]
+
+    @property
+    def detected(self) -> int:
+        """How many references have their features so far."""
+        return len(self._done)
+
+
 def add_sift_features(graph: nx.Graph, free: np.ndarray, config: SiftConfig = SiftConfig(),
                       beams: int = 360) -> None:
     """Set Table I's SIFT attributes on every FTG node, from its virtual scan (heading 0):
@@ -317,26 +342,24 @@ def add_sift_features(graph: nx.Graph, free: np.ndarray, config: SiftConfig = Si
     ``sift_uv`` (k, 2) keypoints, ``sift_desc`` (k, 128) descriptors, ``sift_ppu`` the image's pixels per
     floorplan pixel, ``sift_size`` the image side and ``sift_scan`` the virtual scan itself (kept for the
     IoU test, so no frame casts rays again).  A node with ``region_xy`` (m, 2) (the kit's node regions,
-    :func:`fprepro.localization.retrieval.add_node_embeddings`) also gets ``region_sift``: a list of
-    ``(uv, desc, ppu, scan)`` for the virtual scans at those points.  Virtual scans that
-    ``add_node_embeddings`` kept are reused; the others are cast in one batch, and the detection runs
-    on several threads (:func:`_detect_all`): the same features as one scan at a time.
+    :func:`fprepro.localization.retrieval.add_node_embeddings`) also gets ``region_sift``: a
+    :class:`RegionFeatures` of the virtual scans at those points, ``(uv, desc, ppu, scan)`` each, detected
+    when a retrieval first asks for one.  Virtual scans that ``add_node_embeddings`` kept are reused;
+    the others are cast in one batch, and the nodes' own detection runs on several threads
+    (:func:`_detect_all`): the same features as one scan at a time.
     """
     check_ftg(graph)
     nodes = list(graph.nodes)
     if not nodes:
         raise FpreproError("the FTG has no nodes to give SIFT features")
     own, regions = _stored_scans(graph, nodes, free, beams)
-    feats = iter(_detect_all(own + [s for r in regions for s in r], config))
-    for n, scan in zip(nodes, own):
-        f = next(feats)
+    for n, scan, f in zip(nodes, own, _detect_all(own, config)):
         graph.nodes[n].update(sift_uv=f.keypoints, sift_desc=f.descriptors, sift_ppu=f.pixels_per_unit,
                               sift_size=int(config.image_size), sift_scan=scan)
         graph.nodes[n].pop("region_sift", None)
     for n, scans in zip(nodes, regions):
         if scans:
-            graph.nodes[n]["region_sift"] = [(f.keypoints, f.descriptors, f.pixels_per_unit, s)
-                                             for s in scans for f in [next(feats)]]
+            graph.nodes[n]["region_sift"] = RegionFeatures(scans, config)
 
 
 def _reference(graph: nx.Graph, node: Any, ref: int | None, use_regions: bool) -> list[tuple[int, np.ndarray, tuple]]:
@@ -349,17 +372,17 @@ def _reference(graph: nx.Graph, node: Any, ref: int | None, use_regions: bool) -
     if not use_regions:
         return own
     rxy = np.asarray(d.get("region_xy", np.zeros((0, 2))), float).reshape(-1, 2)
-    regions = [(r, xy, f) for r, (xy, f) in enumerate(zip(rxy, d.get("region_sift", [])))]
+    regions = d.get("region_sift", [])
     if len(regions) != len(rxy):
         raise FpreproError(f"FTG node {node!r} has region_xy but no matching region_sift; "
                            "call add_sift_features after add_node_embeddings")
     if ref is None:
-        return own + regions
+        return own + [(r, rxy[r], regions[r]) for r in range(len(rxy))]
     if ref < 0:
         return own
     if ref >= len(regions):
         raise FpreproError(f"FTG node {node!r} has {len(regions)} region references, asked for number {ref}")
-    return [regions[ref]]
+    return [(ref, rxy[ref], regions[ref])]
 
 
 class FeatureCache:
