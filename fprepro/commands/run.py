@@ -82,7 +82,7 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     from fprepro.eval import figures as lf
     from fprepro.eval.localization import PROFILE_FRAMES
     from fprepro.eval.navigation import metrics, run_episodes
-    from fprepro.experiments.user_plan import localized_route, plan_goals
+    from fprepro.experiments.user_plan import localized_route, localized_setup, plan_goals
     from fprepro.floorplan.figures import draw_ftg
     from fprepro.floorplan.interpreter import interpret
     from fprepro.floorplan.sources import open_floorplan
@@ -103,13 +103,15 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     fig.savefig(folder / "ftg.png", dpi=90)
     plt.close(fig)
     encoder = load_encoder()
-    ep = localized_route(floorplan, scale, seed, PROFILE_FRAMES["quick"], encoder, env)["tracking"]
+    setup = localized_setup(floorplan, scale, seed, PROFILE_FRAMES["quick"], encoder, env)
+    ep = localized_route(setup, seed, encoder)["tracking"]
     loc = ep.summary()
     lf.draw_trajectories(plan.free, {"ours": ep}, "route driven and localized").savefig(folder / "localization.png", dpi=90)
     lf.draw_scale_tracks({"ours": ep}).savefig(folder / "scale.png", dpi=90)
     plt.close("all")
     routes = goal_plan.routes
-    results = run_episodes(name, "ours", routes, seed, nav_env, pose="estimated")
+    results = run_episodes(name, "ours", routes, seed, nav_env, pose="estimated", encoder=encoder,
+                           prepared=setup.prepared)       # the plan prepared once, for both
     nav = metrics(results)
     fig, ax = plt.subplots(figsize=(8, 7))
     draw_episodes(ax, plan.free, {f"goal {i + 1}: {'reached' if r.success else 'missed'}": r.trajectory_px

@@ -142,10 +142,10 @@ def walls_crossed_pct(plan: GalleryPlan, fp, graph: nx.Graph) -> float:
     return round(100 * wall_respect(image, graph).crossing_share, 2)
 
 
-def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> dict:
+def _localization(setup, seed: int, plan: GalleryPlan, encoder) -> dict:
     # the localization harness pulls in torch and pybullet: loaded only when a row is measured
     from fprepro.experiments.user_plan import localized_route
-    runs = localized_route(plan.source, plan.meters_per_pixel, seed, frames, encoder, env, ("tracking", "global"))
+    runs = localized_route(setup, seed, encoder, ("tracking", "global"))
     tracked, found = runs["tracking"].summary(), runs["global"].summary()
     scale = tracked["scale_estimate"]
     return {"ate_m": tracked["ate_m"], "rpe_m": tracked["rpe_m"], "route_m": tracked["route_m"],
@@ -153,7 +153,7 @@ def _localization(plan: GalleryPlan, seed: int, frames: int, encoder, env) -> di
             "global_start_frames": found.get("converged_after_frames")}
 
 
-def _navigation(plan: GalleryPlan, fp, graph, seed: int, goals: int, encoder, env) -> dict:
+def _navigation(plan: GalleryPlan, fp, graph, seed: int, goals: int, encoder, env, prepared) -> dict:
     # the navigation harness pulls in pybullet: loaded only when a row is measured
     from fprepro.eval.navigation import metrics, run_episodes
     from fprepro.experiments.user_plan import plan_goals
@@ -161,7 +161,7 @@ def _navigation(plan: GalleryPlan, fp, graph, seed: int, goals: int, encoder, en
     routes = goal_plan.routes
     out = {"goals": len(routes), "goals_note": goal_plan.note()}
     for pose, key in (("truth", "true"), ("estimated", "estimated")):
-        m = metrics(run_episodes(name, "ours", routes, seed, env, pose=pose, encoder=encoder))
+        m = metrics(run_episodes(name, "ours", routes, seed, env, pose=pose, encoder=encoder, prepared=prepared))
         out[f"sr_{key}"], out[f"spl_{key}"] = m["sr"], round(m["spl"], 4)
         out[f"routes_{key}"] = m["routes"]
     return out
@@ -171,6 +171,7 @@ def plan_row(plan: GalleryPlan, profile: str = "quick", seed: int = 0) -> dict:
     """One gallery row: every measurement of the module docstring on ``plan``."""
     # the encoder needs torch; the environment is the simulator's: loaded only when a row is measured
     from fprepro.eval.retrieval import evaluate_retrieval
+    from fprepro.experiments.user_plan import localized_setup
     from fprepro.localization.encoder import load_encoder
     from fprepro.sim.config import load_environment
     t0 = time.perf_counter()
@@ -180,8 +181,9 @@ def plan_row(plan: GalleryPlan, profile: str = "quick", seed: int = 0) -> dict:
     row = {**asdict(plan), "size_m": [round(s * plan.meters_per_pixel, 1) for s in fp.free.shape[::-1]],
            **ftg_counts(plan.source, graph), "walls_crossed_pct": walls_crossed_pct(plan, fp, graph)}
     row["retrieval_top10"] = round(evaluate_retrieval(fp.free, graph.copy(), encoder, seed=seed)["top10"], 3)
-    row.update(_localization(plan, seed, PROFILE_FRAMES[profile], encoder, env))
-    row.update(_navigation(plan, fp, graph, seed, PROFILE_GOALS[profile], encoder, env))
+    setup = localized_setup(plan.source, plan.meters_per_pixel, seed, PROFILE_FRAMES[profile], encoder, env)
+    row.update(_localization(setup, seed, plan, encoder))
+    row.update(_navigation(plan, fp, graph, seed, PROFILE_GOALS[profile], encoder, env, setup.prepared))
     row["seconds"] = round(time.perf_counter() - t0, 1)
     return row
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fprepro.errors import FpreproError
-from fprepro.eval.localization import Episode, replay_ours, setup_scene
+from fprepro.eval.localization import Episode, SceneSetup, replay_ours, setup_scene
 from fprepro.eval.navigation import generated_routes
 from fprepro.eval.recording import user_route_spec
 from fprepro.sim.config import Environment, SceneSpec
@@ -128,10 +128,13 @@ def _routes_or_none(make, k: int) -> list | None:
         return None
 
 
-def localized_route(floorplan: str, scale: float, seed: int, frames: int, encoder, env: Environment,
-                    starts: tuple[str, ...] = ("tracking",)) -> dict[str, Episode]:
-    """Ours on a seeded route through six far-apart reachable FTG nodes of the plan (``frames`` LiDAR frames),
-    once per start in ``starts``: from the noisy true start (``tracking``) or from none (``global``); every
-    start replays the same recording and per-frame fits."""
-    setup = setup_scene(user_route_spec(floorplan, scale, seed, frames, env), encoder)
+def localized_setup(floorplan: str, scale: float, seed: int, frames: int, encoder, env: Environment) -> SceneSetup:
+    """The recording of a seeded route through six far-apart reachable FTG nodes of the plan (``frames`` LiDAR
+    frames) with the plan's prepared floorplan (which the plan's estimated-pose navigation reuses)."""
+    return setup_scene(user_route_spec(floorplan, scale, seed, frames, env), encoder)
+
+
+def localized_route(setup: SceneSetup, seed: int, encoder, starts: tuple[str, ...] = ("tracking",)) -> dict[str, Episode]:
+    """Ours on the route of :func:`localized_setup`, once per start in ``starts``: from the noisy true start
+    (``tracking``) or from none (``global``); every start replays the same recording and per-frame fits."""
     return {start: replay_ours(setup, encoder, seed, start=start) for start in starts}
