@@ -180,7 +180,7 @@ def replay_ours(setup: SceneSetup, encoder: SceneEncoder, seed: int = 0, start: 
         loc.start_tracking(rec.truth.frame.pose_to_floorplan_px(start_pose_m(rec, seed)))
     poses, scales, scale_std, accepted, snaps = [], [], [], 0, {}
     for i, hyps in enumerate(setup.hypotheses(encoder, v.paper_boundary)):
-        out = loc.filter_step(hyps, rec.robot.increment(i))
+        out = loc.filter_step(hyps, rec.robot.increment(i), rec.robot.outer_scan(i, v.paper_boundary))
         if i in snapshot_frames:
             snaps[i] = (loc.pf.particles.copy(), list(hyps))
         poses.append(out.pose.as_array())

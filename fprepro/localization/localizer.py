@@ -32,6 +32,7 @@ import numpy as np
 from fprepro.floorplan.interpreter import Interpretation, interpret
 from fprepro.floorplan.io import Floorplan
 from fprepro.geometry import Pose2D
+from fprepro.localization.boundary_field import BoundaryField
 from fprepro.localization.particle_filter import (FilterConfig, GaussianMixtureSensorModel, ParticleFilter,
                                                   ScaleEstimator, SensorConfig)
 from fprepro.localization.retrieval import REGION_SAMPLES, NodeIndex, add_node_embeddings
@@ -70,10 +71,17 @@ class PreparedFloorplan:
     interpretation: Interpretation
     index: NodeIndex
     config: LocalizerConfig
+    _boundary_field: BoundaryField | None = field(default=None, repr=False, compare=False)
 
     @property
     def graph(self) -> nx.Graph:
         return self.interpretation.graph
+
+    def boundary_field(self) -> BoundaryField:
+        """The plan's walls as a likelihood field (:mod:`fprepro.localization.boundary_field`), made once."""
+        if self._boundary_field is None:
+            self._boundary_field = BoundaryField.from_free(self.plan.free)
+        return self._boundary_field
 
     @classmethod
     def build(cls, plan: Floorplan, encoder: SceneEncoder, config: LocalizerConfig = LocalizerConfig(),
@@ -119,6 +127,8 @@ class ScalelessLocalizer:
         self.estimator = self.estimator or SiftPoseEstimator(cfg.sift)
         self.sensor_model = self.sensor_model or GaussianMixtureSensorModel(cfg.sensor)
         self.pf = ParticleFilter(cfg.filter, self.sensor_model, self.rng)
+        if cfg.filter.boundary != "none":
+            self.pf.boundary_field = self.floorplan.boundary_field()
 
     def start_tracking(self, pose_px: Pose2D) -> None:
         """Start from a known pose (floorplan pixels); the scale is still unknown."""
@@ -158,9 +168,11 @@ class ScalelessLocalizer:
 
     def step(self, outer: Scan, increment: OdometryIncrement) -> LocalizationStep:
         """One frame: hypotheses from the outer boundary, then the filter (:meth:`filter_step`)."""
-        return self.filter_step(self.hypotheses(outer), increment)
+        return self.filter_step(self.hypotheses(outer), increment, outer)
 
-    def filter_step(self, hypotheses: list[PoseHypothesis], increment: OdometryIncrement) -> LocalizationStep:
-        """III-C.3 on one frame's accepted hypotheses (a replay may reuse hypotheses computed once)."""
-        pose = self.pf.step(increment.delta, hypotheses, self.scale)
+    def filter_step(self, hypotheses: list[PoseHypothesis], increment: OdometryIncrement,
+                    outer: Scan | None = None) -> LocalizationStep:
+        """III-C.3 on one frame's accepted hypotheses (a replay may reuse hypotheses computed once) and, for
+        a frame without one, its outer boundary (``FilterConfig.boundary``)."""
+        pose = self.pf.step(increment.delta, hypotheses, self.scale, outer)
         return LocalizationStep(pose, self.scale.value, self.scale.relative_std, hypotheses)

@@ -26,7 +26,7 @@ Resampling: low-variance (systematic) resampling when the effective sample
 size ``1 / sum w_i^2`` drops below ``resample_threshold * N``.  No update (and
 no resampling) happens when there is no hypothesis.
 
-Three extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :meth:`SensorConfig.paper`
+Four extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :meth:`SensorConfig.paper`
 (the paper's filter), all on by default and reported beside it:
 
 - **Supported fits feed the scale, and the scale gates the fits** (``FilterConfig.scale_from_supported``,
@@ -63,6 +63,11 @@ Three extensions beyond the paper, each off in :meth:`FilterConfig.paper` / :met
   rooms, and the kidnap's reset went to one 7.9 m away, which then kept supporting the cloud (102 frames to
   recover; 28 with tracks); on architectural_5007 four fits of a look-alike 14.5 m away (the right place's
   fits dropped by the scale gate) and one more 30 frames later reset the cloud there (ATE 3.65 m; 0.11 m).
+- **The outer boundary between fits** (``FilterConfig.boundary``, :mod:`fprepro.localization.boundary_field`):
+  a frame without an accepted fit weights the particles by how well the robot's outer boundary lies on the
+  plan's walls at its own settled scale estimate (nav2's likelihood field); ``"none"`` leaves them, as the
+  paper does.  Traced (issue 31): on architectural_5008 about 350 frames in a row had no fit and the route
+  ended with ATE 1.08 m.
 
 Everything is vectorised over particles; there is no global state and every
 random draw uses the ``numpy.random.Generator`` passed in.
@@ -85,6 +90,8 @@ from fprepro.errors import FpreproError
 from fprepro.kernels import check_kernel
 from fprepro.geometry import Pose2D, step_turn, wrap_angle, wrap_residual
 from fprepro.localization import kernels
+from fprepro.localization.boundary_field import BoundaryField
+from fprepro.scan import Scan
 from fprepro.stages import PoseHypothesis, SensorModel
 
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -326,6 +333,7 @@ class ScaleEstimator:
 # ---------------------------------------------------------------------------- the filter
 
 RESET_RULES = ("tracks", "cloud")     # FilterConfig.reset_rule (module docstring)
+BOUNDARY_MODELS = ("likelihood-field", "none")   # FilterConfig.boundary (fprepro.localization.boundary_field)
 
 
 @dataclass
@@ -364,6 +372,10 @@ class FilterConfig:
     sensor resetting, the labelled extension of the module docstring; ``injection=0`` (:meth:`paper`) is the paper.
 
     ``kernel``: ``"numba"`` (compiled per-particle loops) or ``"numpy"`` (the reference); module docstring.
+
+    ``boundary``: what weights the particles on a frame without an accepted fit: ``"likelihood-field"`` (the
+    robot's outer boundary on the plan's walls at its own scale estimate, :mod:`fprepro.localization.
+    boundary_field`; needs :attr:`ParticleFilter.boundary_field`) or ``"none"`` (the paper: nothing).
     """
 
     particles: int = 1000
@@ -387,6 +399,7 @@ class FilterConfig:
     scale_bootstrap: int = 10           # scale values before the scale gate applies
     scale_gate: float | None = 0.10     # then fits whose scale is this far (relative) from the estimate are ignored
     kernel: str = "numba"               # the per-particle loops: compiled ("numba") or the numpy reference
+    boundary: str = "likelihood-field"  # frames without a fit: the outer boundary on the plan's walls, or "none"
 
     def __post_init__(self):
         if int(self.particles) < 1:
@@ -415,11 +428,14 @@ class FilterConfig:
         if int(self.scale_bootstrap) < 1:
             raise FpreproError(f"FilterConfig.scale_bootstrap must be at least 1, got {self.scale_bootstrap!r}")
         check_kernel(self.kernel, "particle filter")
+        if self.boundary not in BOUNDARY_MODELS:
+            raise FpreproError(f"FilterConfig.boundary must be one of {', '.join(BOUNDARY_MODELS)}, got {self.boundary!r}")
 
     @classmethod
     def paper(cls, **kw) -> "FilterConfig":
-        """The paper's filter: no sensor resetting, no scale gate; every accepted fit feeds the scale estimate."""
-        return cls(injection=0.0, scale_from_supported=False, scale_gate=None, **kw)
+        """The paper's filter: no sensor resetting, no scale gate, no weighting between fits; every accepted
+        fit feeds the scale estimate."""
+        return cls(injection=0.0, scale_from_supported=False, scale_gate=None, boundary="none", **kw)
 
 
 def low_variance_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -477,6 +493,8 @@ class ParticleFilter:
         self._tracks: list[HypothesisTrack] = []    # reset_rule "tracks": unsupported agreeing hypotheses
         self._updates = 0                           # calls of update, with or without hypotheses
         self._doubtable = True                      # "tracks": resets allowed (a tracking start: once confirmed)
+        self.boundary_field: BoundaryField | None = None   # config.boundary "likelihood-field": the plan's walls
+        self._since_boundary = [np.inf, np.inf]            # (m, rad) driven and turned since the field last weighed
 
     # -- state
     @property
@@ -703,6 +721,10 @@ class ParticleFilter:
                 if self.lost_count >= self.config.lost_updates and self._streak_m >= self.config.reset_travel_m:
                     self._inject(self._agreeing, hypotheses, ppm, log_lik)
                     self.lost_count, self._agreeing, self._streak_m = 0, None, 0.0
+        self._weigh(log_lik)
+
+    def _weigh(self, log_lik: np.ndarray) -> None:
+        """Add ``log_lik`` to the log weights, normalise, resample if ESS < ``resample_threshold * N``."""
         if self.config.kernel == "numba":
             lw, total, ess = kernels.normalise_log_weights(self.log_weights, log_lik)
         else:
@@ -715,6 +737,23 @@ class ParticleFilter:
         ess = self.ess if self.config.kernel == "numpy" else ess
         if ess < self.config.resample_threshold * len(self.particles):
             self.resample()
+
+    def update_boundary(self, outer: Scan, scale: "ScaleEstimator") -> bool:
+        """A frame without an accepted fit: weight by the outer boundary on the plan's walls
+        (:mod:`fprepro.localization.boundary_field`) once the scale estimate has settled; whether it did."""
+        bf = self.boundary_field
+        if self.config.boundary == "none" or bf is None or scale.value is None or \
+                scale.count < bf.config.min_scale_values:
+            return False
+        rel = scale.relative_std
+        if rel is None or not rel <= bf.config.max_scale_rel_std:
+            return False
+        moved, turned = self._since_boundary
+        if moved < bf.config.update_min_d_m and turned < bf.config.update_min_a:
+            return False
+        self._weigh(bf.log_weights(self.particles, outer, scale.value))
+        self._since_boundary = [0.0, 0.0]
+        return True
 
     def resample(self) -> None:
         """Low-variance resampling; weights become uniform."""
@@ -736,15 +775,20 @@ class ParticleFilter:
         return Pose2D(float(w @ self.particles[:, 0]), float(w @ self.particles[:, 1]),
                       circular_mean(self.particles[:, 2], w))
 
-    def step(self, delta_m: Pose2D, hypotheses: Sequence[PoseHypothesis], scale: ScaleEstimator) -> Pose2D:
+    def step(self, delta_m: Pose2D, hypotheses: Sequence[PoseHypothesis], scale: ScaleEstimator,
+             outer: Scan | None = None) -> Pose2D:
         """Predict with the current scale estimate, update the scale with ``hypotheses``, then weight.
 
         The scale's ``relative_std`` (capped at 0.5; ``inf`` from a single value) jitters the
-        translation per particle.  Returns :meth:`estimate`.
+        translation per particle.  ``outer``: the frame's outer boundary (metres), which weights the
+        particles when no fit does (``FilterConfig.boundary``).  Returns :meth:`estimate`.
         """
         rel = scale.relative_std
         rel = 0.0 if rel is None else min(rel, 0.5)
         self.predict(delta_m, scale.value, rel)
+        rot1, trans, rot2 = odometry_to_rtr(delta_m)
+        self._since_boundary[0] += trans
+        self._since_boundary[1] += abs(step_turn(rot1)) + abs(step_turn(rot2))
         c = self.config
         hyps, dropped = list(hypotheses), []
         if c.scale_gate is not None and scale.value is not None and scale.count >= c.scale_bootstrap:
@@ -758,6 +802,8 @@ class ParticleFilter:
         else:
             scale.update(hyps)
         self.update(hyps, scale.value, dropped)
+        if not hyps and outer is not None:
+            self.update_boundary(outer, scale)
         return self.estimate()
 
     def supported(self, hypotheses: Sequence[PoseHypothesis], pixels_per_meter: float | None) -> list[PoseHypothesis]:

@@ -56,7 +56,7 @@ def run(args) -> dict:
         t1 = time.perf_counter()
         hyps = loc.fit(outer, refs)
         t2 = time.perf_counter()
-        loc.filter_step(hyps, rec.robot.increment(i))
+        loc.filter_step(hyps, rec.robot.increment(i), outer)
         t3 = time.perf_counter()
         for k, v in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t3 - t0)):
             parts[k].append(v * 1000)
