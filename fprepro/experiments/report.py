@@ -273,7 +273,8 @@ def glance_block(profile: str, results: Path, record: RunRecord) -> list[str]:
                        "(higher is better)",
              "`(paper)` rows plan as the paper describes; the others with the kit's extensions, all handed the "
              "true pose as in the paper. `Ours, estimated pose` is the whole scaleless system: noisy odometry "
-             "and the robot's own localization and scale.")):
+             "and the robot's own localization and scale (one scene's routes: `python -m fprepro navigate "
+             "--scene hm3d_1 --pose estimated`).")):
         lines.append(f"{heading}; kit (paper):")
         lines.append("")
         read = _read_table(table, profile, results)
