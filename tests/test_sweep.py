@@ -112,6 +112,27 @@ def test_a_stopped_run_picks_up_from_its_checkpoint(tmp_path):
     assert fresh == rows and _bytes(fresh_table) == _bytes(table) and out.read_bytes() == first_csv
 
 
+def test_a_stopped_run_that_keeps_episodes_takes_them_from_its_checkpoint(tmp_path):
+    """Notebook 08 keeps every route's episode for its figures: a stopped Table III run's checkpoint holds each
+    finished task's route results beside its rows, and the next run takes the task from it (its rows marked, so
+    a rerun would show), trajectories included; a task whose line has no route results runs again."""
+    out, only = tmp_path / "t3.csv", ["F Node Only"]
+    first = {}
+    _, rows = sweep.run_experiment("table3", "quick", 1, 0, out=out, rows=only, keep=first)
+    task, = sweep.make_tasks("table3", "quick", 1, 0, rows=only)
+    part = sweep.Checkpoint(out.with_name(out.name + ".partial"), sweep.run_version([task]))
+    part.add(0, [{**r, "spl": 0.123} for r in rows], first[task])
+    again, lines = {}, []
+    _, rows2 = sweep.run_experiment("table3", "quick", 1, 0, out=out, rows=only, keep=again, progress=lines.append)
+    assert [r["spl"] for r in rows2] == [0.123] * len(rows) and any("1/1 tasks from the checkpoint" in x for x in lines)
+    assert np.array_equal(again[task][0].trajectory_px, first[task][0].trajectory_px)
+    assert not part.path.exists() and not part.path.with_name(part.path.name + ".payloads").exists()
+    part.add(0, [{**r, "spl": 0.456} for r in rows])                 # no route results: the task runs again
+    third = {}
+    _, rows3 = sweep.run_experiment("table3", "quick", 1, 0, out=out, rows=only, keep=third)
+    assert rows3 == rows and np.array_equal(third[task][0].trajectory_px, first[task][0].trajectory_px)
+
+
 def test_swapped_stage_is_never_mistaken_for_the_kit():
     class Flat:
         dim = 4

@@ -30,6 +30,7 @@ import hashlib
 import json
 import os
 import pickle
+import shutil
 import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -287,7 +288,7 @@ def _tidy(row: dict) -> dict:
 def run_serial(tasks: list[EpisodeTask], progress=None, cache: SetupCache | None = None,
                keep: dict | None = None, on_done=None) -> list[dict]:
     """Every task in this process, in order (``keep``, optional: receives each navigation task's route
-    results under the task; ``on_done(i, rows)``, optional: called as task ``i`` finishes)."""
+    results under the task; ``on_done(i, rows, payload)``, optional: called as task ``i`` finishes)."""
     cache = cache or SetupCache()
     rows = []
     for i, task in enumerate(_progress(tasks, progress)):
@@ -296,7 +297,7 @@ def run_serial(tasks: list[EpisodeTask], progress=None, cache: SetupCache | None
         if callable(progress):
             progress(_done_line(task, task_rows))
         if on_done is not None:
-            on_done(i, task_rows)
+            on_done(i, task_rows, payload)
         if keep is not None and payload is not None:
             keep[task] = payload
     return rows
@@ -464,7 +465,7 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
              keep: dict | None = None, on_done=None) -> list[dict]:
     """Every task as its own Dask task, longest expected first (:func:`longest_first`, as Dask priorities:
     a set-up's priority is that of the tasks that wait for it); rows come back in the tasks' order,
-    whatever order they finish in (``on_done(i, rows)``, optional: called as task ``i`` finishes).  The
+    whatever order they finish in (``on_done(i, rows, payload)``, optional: called as task ``i`` finishes).  The
     tasks' keys carry a token of this run, so two sweeps on one cluster never share a key (a result)."""
     from distributed import as_completed      # only for a distributed run
     env, kit, run = load_environment(), kit_version(), uuid.uuid4().hex[:8]
@@ -493,7 +494,7 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
         for fut in _progress(as_completed(futures), progress):
             done[futures[fut]] = fut.result()
             if on_done is not None:
-                on_done(futures[fut], done[futures[fut]][0])
+                on_done(futures[fut], *done[futures[fut]])
             if callable(progress):
                 progress(f"{len(done)}/{len(tasks)} " + _done_line(tasks[futures[fut]], done[futures[fut]][0]))
     rows = []
@@ -508,18 +509,23 @@ def run_dask(tasks: list[EpisodeTask], scheduler: str | None = None, workers: in
 def run_tasks(tasks: list[EpisodeTask], workers: int = 1, scheduler: str | None = None, progress=None,
               cache: SetupCache | None = None, keep: dict | None = None,
               checkpoint: Checkpoint | None = None) -> list[dict]:
-    """Serial with one worker and no scheduler, else on Dask.  With a ``checkpoint`` (and no ``keep``,
-    which needs the episodes themselves), the tasks it holds from an earlier, stopped run of the same
-    version are not run again, and each task that finishes is added to it."""
-    done = checkpoint.load() if checkpoint is not None and keep is None else {}
+    """Serial with one worker and no scheduler, else on Dask.  With a ``checkpoint``, the tasks it holds from
+    an earlier, stopped run of the same version are not run again, and each task that finishes is added to
+    it; with ``keep`` too (the episodes themselves), a navigation task is taken from the checkpoint only with
+    its route results (:meth:`Checkpoint.payload`), which ``keep`` receives."""
+    done = checkpoint.load() if checkpoint is not None else {}
+    if keep is not None and done:
+        kept = {i: checkpoint.payload(i) for i in done if tasks[i].navigation}
+        keep.update({tasks[i]: payload for i, payload in kept.items() if payload is not None})
+        done = {i: rows for i, rows in done.items() if kept.get(i, True) is not None}
     todo = [i for i in range(len(tasks)) if i not in done]
     if done and callable(progress):
         progress(f"{len(done)}/{len(tasks)} tasks from the checkpoint of a stopped run ({checkpoint.path.name})")
 
-    def finished(j: int, rows: list[dict]) -> None:
+    def finished(j: int, rows: list[dict], payload=None) -> None:
         done[todo[j]] = rows
         if checkpoint is not None:
-            checkpoint.add(todo[j], rows)
+            checkpoint.add(todo[j], rows, payload if keep is not None else None)
     if todo:
         rest = [tasks[i] for i in todo]
         if scheduler or workers > 1:
@@ -555,16 +561,34 @@ class Checkpoint:
             done[int(entry["task"])] = entry["rows"]
         return done
 
-    def add(self, task: int, rows: list[dict]) -> None:
-        """Append task ``task``'s rows (the version line first, if the file is new or another version's)."""
+    def add(self, task: int, rows: list[dict], payload=None) -> None:
+        """Append task ``task``'s rows (the version line first, if the file is new or another version's);
+        ``payload`` (a navigation task's route results, for a run that keeps them) is pickled beside it first,
+        so a task's line never stands without its payload."""
         fresh = not self.path.exists() or self._first_line() != self.version
+        if fresh:
+            shutil.rmtree(self._payloads, ignore_errors=True)
+        if payload is not None:
+            self._payloads.mkdir(exist_ok=True)
+            tmp = self._payloads / f"{task}.pkl.tmp"
+            tmp.write_bytes(pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
+            tmp.replace(self._payloads / f"{task}.pkl")
         with open(self.path, "w" if fresh else "a") as f:
             if fresh:
                 f.write(self.version + "\n")
             f.write(json.dumps({"task": task, "rows": rows}, default=_plain) + "\n")
 
+    def payload(self, task: int):
+        """Task ``task``'s kept payload, or None when it was not kept."""
+        return _read_pickle(self._payloads / f"{task}.pkl")
+
+    @property
+    def _payloads(self) -> Path:
+        return self.path.with_name(self.path.name + ".payloads")
+
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+        shutil.rmtree(self._payloads, ignore_errors=True)
 
     def _first_line(self) -> str:
         with open(self.path) as f:
