@@ -22,7 +22,9 @@ start (:func:`fprepro.eval.cache.prune_cache`) and its size is printed at the en
 Resumable: a notebook executed before from the same notebook file, profile and version of the kit
 (:func:`fprepro.paths.kit_version`: the package's source, ``environment/``, ``data/``) is skipped;
 ``results/notebooks/stamps.json`` holds what each executed copy was made from.  ``--force`` reruns all.
-The tables inside the notebooks are cached the same way (:func:`fprepro.experiments.sweep.run_experiment`).
+The tables inside the notebooks are cached the same way (:func:`fprepro.experiments.sweep.run_experiment`), and
+a table stopped part-way resumes from its checkpoint: the finished episodes (with their routes, for notebook 08's
+figures) are not run again.
 """
 from __future__ import annotations
 
