@@ -17,7 +17,10 @@ estimate (``r_px = r_m * ppm``; the true scale is never read), once that estimat
 cell (the plan's edge counts as a wall: the world is closed there), ``sigma_px = sigma_hit_m * ppm``; the
 particle's log weight grows by ``log p_i``.  As nav2's AMCL, the
 field weighs again only after the robot has driven ``update_min_d_m`` or turned ``update_min_a`` since it
-last did: consecutive frames see the same walls, and weighting each would count one view many times.  A beam of the
+last did: consecutive frames see the same walls, and weighting each would count one view many times.  And it
+is a local correction, not a global localizer (the walls of one room look like another's): it weighs only a
+cloud whose particles lie within ``max_cloud_std_m`` of their weighted mean (RMS) (a global start or a lost cloud is left to the
+fits and sensor resetting).  A beam of the
 outer boundary without a return adds nothing.  A beam end off the plan counts as far from every wall.
 
 The per-particle, per-beam loop is the AMCL kernel's (:func:`fprepro.localization.kernels.
@@ -48,13 +51,15 @@ class BoundaryFieldConfig:
     max_scale_rel_std: float = 0.05     # applied only once the scale estimate is this sure ...
     min_scale_values: int = 10          # ... and holds this many fits' scales
     sigma_tolerance: float = 0.05       # the pz^3 grid is rebuilt when sigma_px moves by more than this share
-    update_min_d_m: float = 0.25        # nav2's update_min_d: weight again only after this much travel ...
-    update_min_a: float = 0.2           # ... or this much turning (rad) since the field last weighted
+    update_min_d_m: float = 0.25        # nav2's update_min_d: weigh again only after this much travel ...
+    update_min_a: float = 0.2           # ... or this much turning (rad) since the field last weighed
+    max_cloud_std_m: float = 1.0        # a local correction: only a cloud this compact (RMS distance from its mean)
 
     def __post_init__(self):
         if int(self.max_beams) < 2:
             raise FpreproError(f"BoundaryFieldConfig.max_beams must be at least 2, got {self.max_beams!r}")
-        for name in ("sigma_hit_m", "z_hit", "max_scale_rel_std", "sigma_tolerance", "update_min_d_m", "update_min_a"):
+        for name in ("sigma_hit_m", "z_hit", "max_scale_rel_std", "sigma_tolerance", "update_min_d_m", "update_min_a",
+                     "max_cloud_std_m"):
             if not float(getattr(self, name)) > 0:
                 raise FpreproError(f"BoundaryFieldConfig.{name} must be positive, got {getattr(self, name)!r}")
         if float(self.z_rand) < 0:

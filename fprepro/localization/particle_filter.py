@@ -751,6 +751,11 @@ class ParticleFilter:
         moved, turned = self._since_boundary
         if moved < bf.config.update_min_d_m and turned < bf.config.update_min_a:
             return False
+        w = self.weights
+        xy = self.particles[:, :2]
+        spread_px = np.sqrt(w @ np.sum((xy - w @ xy) ** 2, axis=1))
+        if spread_px > bf.config.max_cloud_std_m * scale.value:
+            return False
         self._weigh(bf.log_weights(self.particles, outer, scale.value))
         self._since_boundary = [0.0, 0.0]
         return True
