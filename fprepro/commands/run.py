@@ -29,7 +29,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from fprepro.errors import FpreproError
-from fprepro.floorplan.sources import add_reader_argument, reader_source
+from fprepro.floorplan.sources import add_reader_argument, open_floorplan, reader_source
 from fprepro.geometry import check_scale
 
 
@@ -74,6 +74,12 @@ def run_pipeline(args) -> int:
 
 
 def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> dict:
+    from fprepro.floorplan.interpreter import interpret   # the GVD's stack: loaded only when the command runs
+    plan = open_floorplan(floorplan)          # a plan that cannot be read is refused before the simulator loads
+    it = interpret(plan)
+    if it.graph.number_of_nodes() < 2:
+        raise FpreproError(f"{floorplan}: the plan gave {it.graph.number_of_nodes()} FTG node(s); a robot needs "
+                           "a plan with rooms and passages")
     # the whole stack (torch, pybullet, matplotlib): loaded only when the command runs
     import matplotlib
     matplotlib.use("Agg")
@@ -84,17 +90,10 @@ def _run(floorplan: str, scale: float, goals: int, seed: int, folder: Path) -> d
     from fprepro.eval.navigation import metrics, run_episodes
     from fprepro.experiments.user_plan import localized_route, localized_setup, plan_goals
     from fprepro.floorplan.figures import draw_ftg
-    from fprepro.floorplan.interpreter import interpret
-    from fprepro.floorplan.sources import open_floorplan
     from fprepro.localization.encoder import load_encoder
     from fprepro.navigation.figures import draw_episodes
     from fprepro.sim.config import load_environment
     env = load_environment()
-    plan = open_floorplan(floorplan)
-    it = interpret(plan)
-    if it.graph.number_of_nodes() < 2:
-        raise FpreproError(f"{floorplan}: the plan gave {it.graph.number_of_nodes()} FTG node(s); a robot needs "
-                           "a plan with rooms and passages")
     name, goal_plan, nav_env = plan_goals(floorplan, plan, it.graph, scale, seed, goals, env)
     if goal_plan.note():
         print(f"note: {goal_plan.note()}", file=sys.stderr, flush=True)
