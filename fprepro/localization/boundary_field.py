@@ -37,6 +37,7 @@ from scipy import ndimage
 
 from fprepro.errors import FpreproError
 from fprepro.localization import kernels
+from fprepro.localization.amcl import beam_indices
 from fprepro.scan import Scan
 
 
@@ -97,8 +98,7 @@ class BoundaryField:
         if outer.unit != "m":
             raise FpreproError(f"the boundary field needs the robot's outer boundary in metres, got {outer.unit!r}")
         ppm = float(pixels_per_meter)
-        step = max(1, outer.beams // int(self.config.max_beams))
-        idx = np.arange(0, outer.beams, step)
+        idx = beam_indices(outer.beams, int(self.config.max_beams))      # nav2's subsampling, as AMCL's
         r, a, hit = outer.ranges[idx], outer.angles[idx], outer.hit[idx]
         ok = hit & np.isfinite(r) & (r > 0) & (r < outer.max_range)
         range_max_px = float(outer.max_range) * ppm

@@ -564,6 +564,8 @@ class ParticleFilter:
         sd_r1 = np.sqrt(c.alpha1 * r1n ** 2 + c.alpha2 * trans ** 2)
         sd_t = np.sqrt(c.alpha3 * trans ** 2 + c.alpha4 * (r1n ** 2 + r2n ** 2))
         sd_r2 = np.sqrt(c.alpha1 * r2n ** 2 + c.alpha2 * trans ** 2)
+        self._since_boundary[0] += trans                 # for the boundary field's update_min_d / _a
+        self._since_boundary[1] += abs(r1n) + abs(r2n)
         e = self.rng.normal(size=(n, 3))
         p = self.particles
         if pixels_per_meter is None:
@@ -791,9 +793,6 @@ class ParticleFilter:
         rel = scale.relative_std
         rel = 0.0 if rel is None else min(rel, 0.5)
         self.predict(delta_m, scale.value, rel)
-        rot1, trans, rot2 = odometry_to_rtr(delta_m)
-        self._since_boundary[0] += trans
-        self._since_boundary[1] += abs(step_turn(rot1)) + abs(step_turn(rot2))
         c = self.config
         hyps, dropped = list(hypotheses), []
         if c.scale_gate is not None and scale.value is not None and scale.count >= c.scale_bootstrap:
