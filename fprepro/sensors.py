@@ -86,6 +86,7 @@ class PerceptionSpec:
     occupied_decay: float = 0.0                # log-odds per frame off every occupied cell, with noisy odometry only
     scan_matching: bool = False                # kit: the odometry pose aligned with the map, noisy odometry only
     kernel: str = "numba"                      # the map's and the outer boundary's kernels: numba, or the numpy reference
+    surface_subcells: int = 1                  # kit: where in an occupied column its returns fell, n x n per cell (1: off)
 
 
 @dataclass(frozen=True)

@@ -46,12 +46,13 @@ def maps(spec, decay=0.0):
             EgocentricMap(replace(spec, kernel="numpy"), band, decay))
 
 
-@pytest.mark.parametrize("size_xy, decay", [(4.0, 0.0), (16.0, 0.0), (4.0, 0.1)])
-def test_compiled_map_equals_the_numpy_map_bit_for_bit_over_a_drive(frames, size_xy, decay):
+@pytest.mark.parametrize("size_xy, decay, subcells", [(4.0, 0.0, 1), (16.0, 0.0, 1), (4.0, 0.1, 1), (16.0, 0.0, 2),
+                                                      (4.0, 0.1, 2)])
+def test_compiled_map_equals_the_numpy_map_bit_for_bit_over_a_drive(frames, size_xy, decay, subcells):
     """Each frame: the same cells hit and passed, log-odds arrays equal exactly (float32), flattened maps
-    equal; ceiling returns lie above the map's 2 m, the 4 m map leaves most returns outside in x and y
-    too, and the drive recentres the map."""
-    spec = replace(load_environment().perception, size_xy=size_xy)
+    (and their surface sub-cells) equal; ceiling returns lie above the map's 2 m, the 4 m map leaves most
+    returns outside in x and y too, and the drive recentres the map."""
+    spec = replace(load_environment().perception, size_xy=size_xy, surface_subcells=subcells)
     compiled, reference = maps(spec, decay)
     outside_xy = above = shifted = 0
     for cloud, odom in zip(frames, DRIVE):
@@ -73,6 +74,9 @@ def test_compiled_map_equals_the_numpy_map_bit_for_bit_over_a_drive(frames, size
         assert np.array_equal(compiled.log_odds, reference.log_odds)
         a, b = compiled.flatten(), reference.flatten()
         assert np.array_equal(a.state, b.state) and a.origin == b.origin
+        if subcells > 1:
+            assert np.array_equal(a.marks, b.marks) and np.array_equal(compiled.marks, reference.marks)
+            assert a.marks.sum() >= (a.state == 2).sum() // 2          # most occupied cells carry marks
     assert shifted >= 5
     assert above > 1000 and (outside_xy > 10_000 if size_xy == 4.0 else True)
     assert (compiled.log_odds > 0).sum() > 500 and (compiled.log_odds < 0).sum() > 5000

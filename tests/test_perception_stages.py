@@ -233,3 +233,61 @@ def test_a_negative_occupied_decay_in_robot_toml_is_refused_with_one_line(tmp_pa
     robot.write_text(robot.read_text().replace("occupied_decay = 0.0", "occupied_decay = -0.1"))
     with pytest.raises(FpreproError, match=r"occupied_decay = -0.1; use 0 \(off\)"):
         load_environment(tmp_path)
+
+
+def corridor_points(y_walls, odom: Pose2D, sensor_height=0.55):
+    """Points on the planes y = each of ``y_walls`` (odometry frame), x in [-2, 2], z in [0.15, 0.55], sensor frame."""
+    x, z = np.meshgrid(np.linspace(-2, 2, 161), np.linspace(0.15, 0.55, 9))
+    w = np.concatenate([np.stack([x.ravel(), np.full(x.size, yw), z.ravel()], 1) for yw in y_walls])
+    c, s = np.cos(odom.theta), np.sin(odom.theta)
+    d = w[:, :2] - [odom.x, odom.y]
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], w[:, 2] - sensor_height], 1)
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_surface_subcells_read_a_narrow_corridor_as_passable_where_map_cells_read_a_collision(kernel):
+    """A 0.58 m corridor (walls at y = +-0.29 m, 0.09 m beyond the 0.2 m robot radius): between 0.1 m cell
+    centres the robot's clearance reads 0.20 m, under MPPI's collision radius for that map (0.25 m); on
+    0.05 m surface sub-cells it reads 0.25 m, over that map's radius (0.225 m)."""
+    from fprepro.navigation.mppi import ObstacleField
+    env = load_environment()
+    readings = {}
+    for k in (1, 2):
+        m = EgocentricMap(PerceptionSpec(cell=0.1, size_xy=8.0, size_z=2.0, kernel=kernel, surface_subcells=k),
+                          (0.1, 0.6))
+        for x in np.linspace(-0.5, 0.5, 11):                   # driven along the corridor: the map shifts
+            odom = Pose2D(float(x), 0.0, 0.0)
+            m.update(cloud_of(corridor_points((0.29, -0.29), odom)), odom)
+        occupied, origin, cell, _ = m.flatten().obstacle_grid(np.zeros(2))
+        readings[k] = float(ObstacleField(occupied, origin, cell).distance(np.array([[0.0, 0.0]]))[0])
+        assert cell == pytest.approx(0.1 / k)
+        assert (readings[k] > env.robot.radius + 0.5 * cell) == (k == 2)     # MPPI's collision radius on this map
+    assert readings[1] == pytest.approx(0.20) and readings[2] == pytest.approx(0.25)
+
+
+def test_surface_marks_keep_their_place_when_the_map_shifts_and_go_with_a_column_no_longer_occupied():
+    spec = PerceptionSpec(cell=0.1, size_xy=8.0, size_z=2.0, surface_subcells=2)
+    m = EgocentricMap(spec, (0.1, 0.6), occupied_decay=0.5)
+    a = Pose2D(0.0, 0.0, 0.0)
+    m.update(cloud_of(wall_points(2.07, a)), a)               # the wall in the far half of cell [2.0, 2.1)
+
+    def surface_x(f, half_width=0.4):
+        """x of the occupied sub-cells' centres within ``half_width`` of y = 0."""
+        occupied, origin, cell, _ = f.obstacle_grid(np.array([0.73, 0.0]))
+        rows, cols = np.nonzero(occupied)
+        near = np.abs(origin[1] + (rows + 0.5) * cell) < half_width
+        return np.unique(np.round(origin[0] + (cols[near] + 0.5) * cell, 3))
+    assert list(surface_x(m.flatten())) == [2.075]
+    b = Pose2D(0.73, 0.0, 0.0)
+    assert tuple(m.recentre(np.array([b.x, b.y]))) == (7, 0)
+    assert list(surface_x(m.flatten())) == [2.075]
+    for _ in range(3):                                        # the wall gone: its cells fade to unknown
+        m.update(cloud_of(wall_points(3.04, b)), b)
+    assert list(surface_x(m.flatten())) == [3.025]
+    m.update(cloud_of(wall_points(2.02, b)), b)               # back in the near half of the same column
+    assert list(surface_x(m.flatten())) == [2.025, 3.025]
+
+
+def test_surface_subcells_below_one_are_refused():
+    with pytest.raises(FpreproError, match="surface_subcells"):
+        EgocentricMap(PerceptionSpec(cell=0.1, size_xy=8.0, size_z=2.0, surface_subcells=0), (0.1, 0.6))

@@ -173,3 +173,13 @@ def test_the_pose_gate_holds_a_one_frame_jump_of_the_pose_source_and_takes_one_t
         assert seen[:POSE_JUMP_FRAMES + 3] == [10.0] * (POSE_JUMP_FRAMES + 3) and seen[-1] == pytest.approx(11.0)
     else:
         assert agent._to_fp is None                    # the paper's agent takes every frame's pose as it comes
+
+
+@pytest.mark.parametrize("preset, subcells, radius", [("kit", 2, 0.225), ("paper", 2, 0.25), ("kit", 1, 0.25)])
+def test_surface_clearance_takes_half_a_sub_cell_as_mppis_margin_only_in_the_kit_with_sub_cells(preset, subcells,
+                                                                                                radius):
+    env = load_environment()
+    env = replace(env, perception=replace(env.perception, surface_subcells=subcells))
+    agent = NavigationAgent.for_environment("ours", _room()[0], np.ones((40, 60), bool), env, preset=preset)
+    assert agent.options.surface_clearance == (preset == "kit")
+    assert agent.mppi.config.robot_radius == pytest.approx(radius)     # the robot's 0.2 m + half the cell measured on

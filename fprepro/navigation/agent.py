@@ -43,6 +43,12 @@ presets :data:`PLANNER_PRESETS` ``paper`` and ``kit``):
   is a relocalization and is taken); with the robot's own localization a single frame's estimate now and then
   lands a metre off and springs back, and every such frame moved the goal, the plan and the waypoint nodes
   it added (kit; no effect with the true pose, which never jumps);
+- ``surface_clearance`` -- MPPI and the local detour measure clearance on the egocentric map's surface
+  sub-cells near the robot (``robot.toml [perception] surface_subcells``,
+  :meth:`fprepro.perception.occupancy.FlatMap.obstacle_grid`), and MPPI's collision radius is the robot's plus
+  half a sub-cell, not half a map cell (kit; every method; without sub-cells in the map it changes nothing).
+  Between 0.1 m cell centres a 0.65 m corridor read 0.20 m of clearance, under the 0.25 m collision radius,
+  and the robot stalled in it (docs/traces.md);
 - ``progress_on_path`` -- where several of the path's first segments pass the robot about equally near
   (within ``PROGRESS_TOL`` of the nearest; a spur of ``H``: the path runs out to a node behind the robot and
   back past it), MPPI is fed the path from the furthest of them that the robot sees clear, not from the
@@ -88,6 +94,7 @@ class PlannerOptions:
     relaxed_inflation: bool = True
     local_detour: bool = True
     pose_gate: bool = True
+    surface_clearance: bool = True
     progress_on_path: bool = False                # off in both presets (see the module docstring)
 
 
@@ -186,9 +193,13 @@ class NavigationAgent:
         """From anything with ``navigation`` and ``robot`` specs (e.g. :class:`fprepro.sim.config.Environment`),
         with the planner preset ``preset`` (``paper`` or ``kit``, :func:`planner_options`)."""
         r = env.robot
+        options = planner_options(preset, env.navigation)
         config = mppi or env.mppi
+        p = getattr(env, "perception", None)
+        if options.surface_clearance and p is not None and p.surface_subcells > 1:    # half a sub-cell, not a cell
+            config = replace(config, robot_radius=config.robot_radius - 0.5 * p.cell * (1 - 1 / p.surface_subcells))
         return cls(method, ftg, floorplan_free, env.navigation, r.radius, (r.floor_clearance, r.height),
-                   Mppi(config, np.random.default_rng([seed, 23])), planner_options(preset, env.navigation))
+                   Mppi(config, np.random.default_rng([seed, 23])), options)
 
     # -- global planning
     def _graph_planner(self) -> WeightedGraphPlanner:
@@ -363,8 +374,13 @@ class NavigationAgent:
         if self.path_odom is None:
             return 0.0, NO_PATH_TURN, False            # no path: turn on the spot, look around, replan
         f = result.flat
-        field = ObstacleField(f.occupied, f.origin, f.cell)
-        v, w = self.mppi.command(odom.as_array(), self._ahead(t, np.array([odom.x, odom.y]), field, f.free), field)
+        xy = np.array([odom.x, odom.y])
+        if self.options.surface_clearance:
+            occupied, origin, cell, free = f.obstacle_grid(xy)
+        else:
+            occupied, origin, cell, free = f.occupied, f.origin, f.cell, f.free
+        field = ObstacleField(occupied, origin, cell)
+        v, w = self.mppi.command(odom.as_array(), self._ahead(t, xy, field, free), field)
         return v, w, False
 
     def _gated(self, to_fp: Similarity2D, odom: Pose2D) -> Similarity2D:

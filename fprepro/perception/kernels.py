@@ -13,6 +13,10 @@ float32/float64 arithmetic in the same order, so the results are bit-identical
   clamped), and :func:`decay_occupied` the optional fading;
 - :func:`flatten_band` -- :meth:`~fprepro.perception.occupancy.EgocentricMap.flatten`, the height band's
   maximum and minimum per column in one pass;
+- :func:`mark_surface` and :func:`occupied_marks` -- the surface sub-cells
+  (:meth:`~fprepro.perception.occupancy.EgocentricMap.mark_surface`, ``flat_marks``): the band's returns
+  marked without the masks and index arrays, the marks of columns no longer occupied dropped while the
+  kept ones are copied out transposed;
 - :func:`far_median_ranges` -- the kit's outer boundary (:mod:`fprepro.perception.boundary`), its two
   far-cluster medians (:func:`far_cluster_median`) by a counting sort into groups and an insertion sort
   of each group's far cluster only, instead of a lexsort of all values; :func:`nearest_per_beam` the raw
@@ -164,6 +168,40 @@ def flatten_band(log_odds, k0, k1, occupied_threshold, free_threshold, occupied,
             elif lo < free_threshold:
                 state[iy, ix] = free
     return state
+
+
+@numba.njit(cache=True)
+def mark_surface(marks, pts, lo0, lo1, z0, z1, scale):
+    """Mark ``marks[ix, iy]`` for each point of ``pts`` (N, 3) with ``z0 <= z < z1``, at sub-cell
+    ``floor((xy - lo) * scale)`` where that lies on the grid."""
+    n0, n1 = marks.shape
+    for i in range(pts.shape[0]):
+        z = pts[i, 2]
+        if z < z0 or not z < z1:
+            continue
+        a = np.floor((pts[i, 0] - lo0) * scale)
+        b = np.floor((pts[i, 1] - lo1) * scale)
+        if 0 <= a < n0 and 0 <= b < n1:
+            marks[np.int64(a), np.int64(b)] = True
+
+
+@numba.njit(cache=True)
+def occupied_marks(marks, occupied, k):
+    """Drop the marks ``marks[ix, iy]`` of every column not ``occupied[row, col]`` (``k`` x ``k`` sub-cells
+    a cell); returns the marks transposed, ``[row, col]``."""
+    n0, n1 = marks.shape
+    out = np.zeros((n1, n0), np.bool_)
+    for col in range(n0 // k):
+        for row in range(n1 // k):
+            keep = occupied[row, col]
+            for a in range(col * k, col * k + k):
+                for b in range(row * k, row * k + k):
+                    if marks[a, b]:
+                        if keep:
+                            out[b, a] = True
+                        else:
+                            marks[a, b] = False
+    return out
 
 
 @numba.njit(cache=True)

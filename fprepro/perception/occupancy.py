@@ -34,6 +34,15 @@ VLP-16's 16 rings clear only the cells they pass, and the smear closes doors in 
 off by default (``robot.toml [perception] occupied_decay``): at 0.1 it helped on hm3d_9 and hurt more on
 the furniture-heavy hm3d_1 (the numbers are in robot.toml).
 
+Surface sub-cells (kit, beyond the paper): with ``surface_subcells`` n > 1 the map also keeps, per
+occupied column, which of its n x n sub-cells the height band's returns fell in (a 2-D mark grid shifted
+with the map; a column that is no longer occupied loses its marks).  The flattened map carries the marks
+(:attr:`FlatMap.marks`), and the local planner measures clearance on the occupied sub-cells within
+``OBSTACLE_WINDOW_M`` of the robot (:meth:`FlatMap.obstacle_grid`; an occupied column with no marks all of
+its sub-cells), as nav2's local costmap is a finer window than its global one: a 0.65 m corridor between 0.1 m cells reads 0.20 m from
+cell centre to cell centre, under MPPI's 0.25 m collision radius, and stalls the robot (docs/traces.md);
+on 0.05 m sub-cells it reads what the walls leave.  Off (1) is the paper's map.
+
 Shifting: the map origin is kept at ``round(robot / cell) - n/2`` cells, an
 integer number of cells, so the data moves by whole cells and a wall cell stays
 at the same odometry-frame position; cells that enter across the border are
@@ -54,6 +63,7 @@ from fprepro.perception import kernels
 from fprepro.sensors import PerceptionSpec, PointCloud
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+OBSTACLE_WINDOW_M = 5.0     # m: surface sub-cells give clearance within this of the robot (local detours look 4 m ahead)
 
 
 @dataclass(frozen=True)
@@ -66,6 +76,32 @@ class FlatMap:
     state: np.ndarray
     origin: tuple[float, float]
     cell: float
+    marks: np.ndarray | None = None     # surface sub-cells [row, col] the band's returns fell in, or None (off)
+
+    @property
+    def subcells(self) -> int:
+        """Surface sub-cells per cell and axis (1: none kept)."""
+        return 1 if self.marks is None else self.marks.shape[0] // self.state.shape[0]
+
+    def obstacle_grid(self, xy: np.ndarray, half_m: float = OBSTACLE_WINDOW_M) -> tuple[np.ndarray, tuple[float, float],
+                                                                                      float, np.ndarray]:
+        """``(occupied, origin, cell, free)`` for clearance near odometry ``xy`` (m): the whole map's cells, or
+        with surface sub-cells those within ``half_m`` of ``xy`` (whole cells; an occupied cell with no marks
+        all of its sub-cells), each free cell's sub-cells free."""
+        if self.marks is None:
+            return self.occupied, self.origin, self.cell, self.free
+        k, (rows, cols) = self.subcells, self.state.shape
+        h = int(np.ceil(half_m / self.cell))
+        c, r = np.floor((np.asarray(xy, float) - self.origin) / self.cell).astype(int)
+        r0, r1, c0, c1 = max(r - h, 0), min(r + h + 1, rows), max(c - h, 0), min(c + h + 1, cols)
+        if r0 >= r1 or c0 >= c1:
+            return np.zeros((1, 1), bool), self.origin, self.cell, np.zeros((1, 1), bool)
+        occ, free = self.occupied[r0:r1, c0:c1], self.free[r0:r1, c0:c1]
+        m = self.marks[r0 * k:r1 * k, c0 * k:c1 * k]
+        blank = occ & ~m.reshape(r1 - r0, k, c1 - c0, k).any(axis=(1, 3))
+        up = lambda a: np.repeat(np.repeat(a, k, axis=0), k, axis=1)
+        origin = (self.origin[0] + c0 * self.cell, self.origin[1] + r0 * self.cell)
+        return m | up(blank), origin, self.cell / k, up(free)
 
     @property
     def free(self) -> np.ndarray:
@@ -95,6 +131,7 @@ class EgocentricMap:
     frames: int = 0
     _mark: np.ndarray = field(init=False, repr=False)      # one flag per cell (0 between frames), reused
     _spare: np.ndarray = field(init=False, repr=False)     # the grid's second buffer, for shifts
+    marks: np.ndarray | None = field(init=False, repr=False)     # [ix, iy] surface sub-cell marks (surface_subcells > 1)
 
     def __post_init__(self):
         n = int(round(self.spec.size_xy / self.spec.cell))
@@ -109,6 +146,15 @@ class EgocentricMap:
         self._spare = np.zeros_like(self.log_odds)
         self._mark = np.zeros(self.log_odds.size, np.uint8)
         self.origin_index = np.array([-n // 2, -n // 2])
+        k = self.subcells
+        if k < 1:
+            raise FpreproError(f"surface_subcells must be an integer >= 1, got {self.spec.surface_subcells!r} "
+                               "(robot.toml [perception]; 1 turns it off)")
+        self.marks = np.zeros((n * k, n * k), bool) if k > 1 else None
+
+    @property
+    def subcells(self) -> int:
+        return int(self.spec.surface_subcells)
 
     @property
     def compiled(self) -> bool:
@@ -133,6 +179,9 @@ class EgocentricMap:
         d = new - self.origin_index
         if d.any():
             self.log_odds, self._spare = shifted(self.log_odds, int(d[0]), int(d[1]), out=self._spare), self.log_odds
+            if self.marks is not None:
+                k = self.subcells
+                self.marks = shifted(self.marks, int(d[0]) * k, int(d[1]) * k)
             self.origin_index = new
         return d
 
@@ -145,8 +194,31 @@ class EgocentricMap:
         elif decay > 0:
             self.log_odds -= np.clip(self.log_odds, 0.0, decay)
         sensor = np.array([odom.x, odom.y, cloud.sensor_height])
-        self.integrate(*self.frame_cells(sensor, to_odom(cloud, odom)))
+        pts = to_odom(cloud, odom)
+        self.integrate(*self.frame_cells(sensor, pts))
+        if self.marks is not None:
+            self.mark_surface(pts)
         self.frames += 1
+
+    def band_cells(self) -> tuple[int, int]:
+        """The z cells ``[k0, k1)`` flattening looks at: those the robot's height band touches."""
+        c = self.spec.cell
+        return max(int(np.floor(self.band[0] / c)), 0), min(int(np.ceil(self.band[1] / c)), self.shape[2])
+
+    def mark_surface(self, pts: np.ndarray) -> None:
+        """Mark the sub-cells of the returns ``pts`` (odometry frame, z above the floor) in the band's cells."""
+        k0, k1 = self.band_cells()
+        c = self.spec.cell
+        if self.compiled:
+            kernels.mark_surface(self.marks, np.ascontiguousarray(pts, np.float64), float(self.origin[0]),
+                                 float(self.origin[1]), k0 * c, k1 * c, self.subcells / c)
+            return
+        z = pts[:, 2]
+        inband = (z >= k0 * c) & (z < k1 * c)
+        sub = np.floor((pts[inband, :2] - self.origin) * (self.subcells / c)).astype(np.int64)
+        n = self.marks.shape[0]
+        ok = (sub[:, 0] >= 0) & (sub[:, 0] < n) & (sub[:, 1] >= 0) & (sub[:, 1] < n)
+        self.marks[sub[ok, 0], sub[ok, 1]] = True
 
     def integrate(self, hit_cells: np.ndarray, free_cells: np.ndarray) -> None:
         """The inverse sensor model on the cells a frame hit and passed (flat indices, disjoint)."""
@@ -222,20 +294,29 @@ class EgocentricMap:
         return flat.astype(np.int64)
 
     def flatten(self) -> FlatMap:
-        """The 2D map over the robot's height band (Fig. 4a)."""
+        """The 2D map over the robot's height band (Fig. 4a), with its surface sub-cells when kept."""
         c = self.spec.cell
-        k0 = max(int(np.floor(self.band[0] / c)), 0)
-        k1 = min(int(np.ceil(self.band[1] / c)), self.shape[2])
+        k0, k1 = self.band_cells()
         occupied_t, free_t = np.float32(self.spec.occupied_threshold), np.float32(self.spec.free_threshold)
         o = (float(self.origin[0]), float(self.origin[1]))
         if self.compiled:
-            return FlatMap(kernels.flatten_band(self.log_odds, k0, k1, occupied_t, free_t, OCCUPIED, FREE), o, float(c))
-        hi = self.log_odds[:, :, k0:k1].max(axis=2, initial=-np.inf)
-        lo = self.log_odds[:, :, k0:k1].min(axis=2, initial=np.inf)
-        occ = hi > occupied_t
-        free = ~occ & (lo < free_t)
-        state = (OCCUPIED * occ + FREE * free).astype(np.uint8).T
-        return FlatMap(np.ascontiguousarray(state), o, float(c))
+            state = kernels.flatten_band(self.log_odds, k0, k1, occupied_t, free_t, OCCUPIED, FREE)
+        else:
+            hi = self.log_odds[:, :, k0:k1].max(axis=2, initial=-np.inf)
+            lo = self.log_odds[:, :, k0:k1].min(axis=2, initial=np.inf)
+            occ = hi > occupied_t
+            free = ~occ & (lo < free_t)
+            state = np.ascontiguousarray((OCCUPIED * occ + FREE * free).astype(np.uint8).T)
+        return FlatMap(state, o, float(c), None if self.marks is None else self.flat_marks(state == OCCUPIED))
+
+    def flat_marks(self, occupied: np.ndarray) -> np.ndarray:
+        """The surface marks ``[row, col]`` of the occupied cells ``occupied[row, col]``; the marks of every
+        other column are dropped for good."""
+        k, n = self.subcells, occupied.shape[0]
+        if self.compiled:
+            return kernels.occupied_marks(self.marks, occupied, k)
+        self.marks.reshape(n, k, n, k)[...] &= occupied.T[:, None, :, None]
+        return np.ascontiguousarray(self.marks.T)
 
 
 def to_odom(cloud: PointCloud, odom: Pose2D) -> np.ndarray:

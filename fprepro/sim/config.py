@@ -236,7 +236,8 @@ def _scene(name: str, t: dict, defaults: dict, clutter: ClutterSpec, asbuilt: As
 def _mppi(r: dict, radius: float) -> MppiConfig:
     """robot.toml [mppi]; its collision radius is [robot] radius plus half an egocentric-map cell (the map
     measures clearance between cell centres, so a true gap can be up to half a cell narrower than it
-    reads), never a second copy of the radius."""
+    reads; an agent measuring on the map's surface sub-cells takes half a sub-cell instead,
+    ``PlannerOptions.surface_clearance``), never a second copy of the radius."""
     table = dict(r.get("mppi", {}))
     if "robot_radius" in table:
         raise FpreproError("robot.toml [mppi]: robot_radius is [robot] radius; remove it from [mppi]")
@@ -282,6 +283,9 @@ def check_environment(env: Environment) -> None:
     if not env.perception.occupied_decay >= 0:
         raise FpreproError(f"robot.toml [perception] occupied_decay = {env.perception.occupied_decay}; use 0 (off) or "
                            "a positive number of log-odds per frame")
+    if not (isinstance(env.perception.surface_subcells, int) and env.perception.surface_subcells >= 1):
+        raise FpreproError(f"robot.toml [perception] surface_subcells = {env.perception.surface_subcells!r}; use a whole "
+                           "number >= 1 (1: off)")
     if not env.default_clutter.kinds:
         raise FpreproError("scenes.toml: no [clutter.kinds.*] declared")
     n = env.navigation
