@@ -147,6 +147,7 @@ def test_swapped_stage_is_never_mistaken_for_the_kit():
 
 def test_sweep_command_line_rejects_bad_arguments_in_one_line():
     for args, msg in ((["--seeds", "0"], "--seeds"), (["--workers", "0"], "--workers"), (["--out", "x.txt"], ".csv"),
-                      (["--design", "full"], "--design"), (["--scenes", "nope"], "unknown scene")):
+                      (["--design", "full"], "--design"), (["--scenes", "nope"], "unknown scene"),
+                      (["--rows", "Ours, estimated pose"], "no row")):
         p = cli_main("sweep", "--experiment", "scale", *args)
         assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -27,6 +27,8 @@ def add_commands(sub) -> None:
     p.add_argument("--root-seed", dest="root", type=int, default=0, metavar="R")
     p.add_argument("--scenes", nargs="+", default=None, metavar="SCENE",
                    help="only these catalogue scenes (default: the experiment's; the file name says which)")
+    p.add_argument("--rows", nargs="+", default=None, metavar="ROW",
+                   help="only these rows of the table, by label, e.g. 'Ours, estimated pose' (an unknown one exits 2)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing cluster, e.g. tcp://host:8786")
     p.add_argument("--workers", type=int, default=cores(), metavar="W", help="LocalCluster worker processes (default: "
                    f"one per core, {cores()} here); "
@@ -50,11 +52,12 @@ def run_sweep(args) -> int:
     from fprepro.experiments import sweep   # heavy: torch, pybullet, dask
     t0 = time.time()
     table, rows = sweep.run_experiment(args.experiment, args.profile, args.seeds, args.root, args.scenes, args.workers,
-                                       args.scheduler, progress=True, out=args.out, design=args.design)
+                                       args.scheduler, progress=True, out=args.out, rows=args.rows,
+                                       design=args.design)
     table["seconds"] = round(time.time() - t0, 1)
     table["workers"] = "scheduler " + args.scheduler if args.scheduler else args.workers
     csv_path = Path(args.out) if args.out else sweep.run_csv(args.experiment, args.profile, args.seeds, args.root,
-                                                             design=args.design, scenes=args.scenes)
+                                                             rows=args.rows, design=args.design, scenes=args.scenes)
     csv_path.with_suffix(".json").write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
     figure = sweep.write_figure(args.experiment, table)
     print(f"{args.experiment}: {len(rows)} episode rows in {table['seconds']:.0f} s "

@@ -21,7 +21,8 @@ On one scene (hm3d_1 by default), in one run, medians in milliseconds:
 - ``perception_ms``: the robot-side perception step (III-B, ``Perception.step``, the waypoint subgraph every
   ``WAYPOINT_EVERY``-th frame as in the closed loop) on ``--frames`` simulator frames of the scripted driver on
   the scene's localization route, by the numba kernels; ``perception_reference_ms`` the same frames by the
-  numpy reference (``[perception] kernel = "numpy"``), the two alternated frame by frame.
+  numpy reference (``[perception] kernel = "numpy"``), ``perception_without_subcells_ms`` by the numba kernels
+  without the surface sub-cells (``surface_subcells = 1``, the paper's cells), the three alternated frame by frame.
 
 Targets (issue 30): ``lidar_speedup`` >= 25, ``realtime_factor`` >= 10, ``realtime_factor_estimated`` >= 6,
 ``record_realtime_factor`` >= 30.
@@ -110,16 +111,19 @@ def nav_steps(scene: str, frames: int, pose: str) -> tuple[float, int]:
 
 def perception_ms(scene: str, frames: int) -> dict:
     """Median robot-side perception step (ms) on the driver's frames along the scene's route, by the numba
-    kernels and by the numpy reference (each frame through both, the order turning)."""
+    kernels, by the numpy reference and by the kernels without surface sub-cells (each frame through all,
+    the order turning)."""
     from fprepro.eval.navigation import WAYPOINT_EVERY  # (pybullet: as above)
     from fprepro.eval.recording import route_follower
     from fprepro.perception.pipeline import Perception
     from fprepro.sim.simulation import scene_simulation
     env = load_environment()
-    kernels = {"perception_ms": "numba", "perception_reference_ms": "numpy"}
-    times = {key: [] for key in kernels}
+    p = env.perception
+    specs = {"perception_ms": p, "perception_reference_ms": replace(p, kernel="numpy"),
+             "perception_without_subcells_ms": replace(p, surface_subcells=1)}
+    times = {key: [] for key in specs}
     with scene_simulation(scene, env=env) as sim:
-        perception = {key: Perception(replace(env.perception, kernel=k), env.robot) for key, k in kernels.items()}
+        perception = {key: Perception(spec, env.robot) for key, spec in specs.items()}
         follower, blocked = route_follower(sim, env.scene(scene).route, env.robot.radius), False
         for k in range(frames + 5):
             v, w, done = follower.command(sim.robot.pose)
@@ -127,7 +131,7 @@ def perception_ms(scene: str, frames: int) -> dict:
                 break
             blocked = sim.command(0.0 if blocked else v, w).collided
             obs = sim.observe()
-            for key in list(kernels)[::1 if k % 2 else -1]:
+            for key in list(specs)[::1 if k % 2 else -1]:
                 t0 = time.perf_counter()
                 perception[key].step(obs, waypoints=k % WAYPOINT_EVERY == 0)
                 times[key].append((time.perf_counter() - t0) * 1000)
