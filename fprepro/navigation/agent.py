@@ -383,13 +383,6 @@ class NavigationAgent:
         v, w = self.mppi.command(odom.as_array(), self._ahead(t, xy, field, free), field)
         return v, w, False
 
-    @property
-    def clearance_radius_m(self) -> float:
-        """The clearance the path ahead and a local detour keep on the egocentric map: with
-        ``surface_clearance`` MPPI's collision radius (a detour MPPI counts as a collision stalls it: traced on
-        hm3d_5, a 0.6 m passage), else the robot's radius."""
-        return self.mppi.config.robot_radius if self.options.surface_clearance else self.robot_radius_m
-
     def _gated(self, to_fp: Similarity2D, odom: Pose2D) -> Similarity2D:
         """``pose_gate``: the map taken last frame while the new one moves the robot or a point 2 m ahead of it
         by more than ``POSE_JUMP_M`` (for at most ``POSE_JUMP_FRAMES`` frames in a row), else the new one."""
@@ -410,7 +403,7 @@ class NavigationAgent:
         if held is not None and held[0] == self.plans and t - held[1] < DETOUR_HOLD_S:
             return self.path_ahead(xy, field, held[2])           # held[2] None: the global path (none found)
         ahead = self.path_ahead(xy, field)
-        way = local_detour(ahead, field, seen_free, self.clearance_radius_m)
+        way = local_detour(ahead, field, seen_free, self.robot_radius_m)
         self._detour = (self.plans, t, way)
         return ahead if way is None else way
 
@@ -436,8 +429,8 @@ class NavigationAgent:
         k = int(np.argmin(d))
         if self.options.progress_on_path and self.method in GRAPH_METHODS:
             for j in np.flatnonzero((d <= d[k] + PROGRESS_TOL) & (np.arange(n) > k))[::-1]:
-                if _clear(xy, p[j + 1], field, self.clearance_radius_m):
+                if _clear(xy, p[j + 1], field, self.robot_radius_m):
                     return np.vstack([xy, p[j + 1:]])
-        if _clear(xy, p[k + 1], field, self.clearance_radius_m):
+        if _clear(xy, p[k + 1], field, self.robot_radius_m):
             return np.vstack([xy, p[k + 1:]])
         return np.vstack([xy, foot[k], p[k + 1:]])
