@@ -147,3 +147,29 @@ def test_a_sensor_outside_the_map_is_refused():
     for m in maps(spec):
         with pytest.raises(FpreproError, match="outside the egocentric map"):
             m.frame_cells(np.array([0.0, 0.0, 0.55]), np.array([[1.0, 0.0, 0.3]]))
+
+
+@pytest.mark.parametrize("extent_m", [20.0, 6.0])
+def test_compiled_slam_grid_equals_the_numpy_one_bit_for_bit_over_a_drive(frames, extent_m):
+    """The SLAM baseline's grid (fprepro/navigation/grid.py, the agent's 0.1 m cells and band): the rays walked
+    compiled (:func:`mark_rays`) hit and pass the same cells as the numpy samples, frame by frame, and the
+    log-odds are equal; the 6 m grid clips most rays at its edge."""
+    from fprepro.navigation.grid import OccupancyGrid2D
+    n, origin = int(round(extent_m / 0.1)), (5.0 - extent_m / 2, 4.0 - extent_m / 2)
+    compiled = OccupancyGrid2D((n, n), origin, 0.1, kernel="numba")
+    reference = OccupancyGrid2D((n, n), origin, 0.1, kernel="numpy")
+    clipped = 0
+    for cloud, odom in zip(frames, DRIVE):
+        p = to_odom(cloud, odom)
+        band = p[(p[:, 2] >= 0.1) & (p[:, 2] <= 0.6), :2]
+        sensor = np.array([odom.x, odom.y])
+        hit_c, passed_c = compiled.scan_cells(sensor, band)
+        hit_r, passed_r = reference.scan_cells(sensor, band)
+        assert np.array_equal(hit_c, hit_r) and np.array_equal(passed_c, passed_r) and len(passed_c) > 500
+        clipped += int(np.count_nonzero(~np.all((compiled.to_grid(band) >= 0) & (compiled.to_grid(band) < n), axis=1)))
+        compiled.update(sensor, band)
+        reference.update(sensor, band)
+        assert np.array_equal(compiled.log_odds, reference.log_odds)
+    assert (clipped > 1000) == (extent_m < 10) and compiled.occupied.sum() > 100
+    with pytest.raises(FpreproError, match="kernel"):
+        OccupancyGrid2D((n, n), origin, 0.1, kernel="fortran")

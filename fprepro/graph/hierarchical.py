@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 
 import networkx as nx
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
+from fprepro.clearance import distance_to_occupied
 from fprepro.errors import FpreproError
 from fprepro.geometry import Similarity2D
 from fprepro.perception.occupancy import FlatMap
@@ -201,7 +201,7 @@ class HierarchicalGraph:
         need = np.array([clearance_m if self.graph.edges[e]["layer"] == WAYPOINT else flat.cell for e in edges])
         if not edges or not flat.occupied.any():
             return 0
-        clearance = distance_transform_edt(~flat.occupied) * flat.cell
+        clearance = distance_to_occupied(flat.occupied) * flat.cell
         a = flat.odom_to_cell(odom_to_fp.inverse().apply(_xy(self.graph, [u for u, _ in edges])))
         b = flat.odom_to_cell(odom_to_fp.inverse().apply(_xy(self.graph, [v for _, v in edges])))
         n = np.ceil(np.hypot(*(b - a).T) / spacing_cells).astype(int) + 1

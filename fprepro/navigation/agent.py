@@ -379,7 +379,7 @@ class NavigationAgent:
             occupied, origin, cell, free = f.obstacle_grid(xy)
         else:
             occupied, origin, cell, free = f.occupied, f.origin, f.cell, f.free
-        field = ObstacleField(occupied, origin, cell)
+        field = ObstacleField(occupied, origin, cell, self.mppi.config.kernel)
         v, w = self.mppi.command(odom.as_array(), self._ahead(t, xy, field, free), field)
         return v, w, False
 

@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
+from fprepro.clearance import distance_to_occupied
 from fprepro.errors import FpreproError
 from fprepro.kernels import check_kernel
 from fprepro.navigation.mppi import OFF_GRID_DISTANCE, ObstacleField, densify
@@ -42,14 +42,15 @@ DETOUR_MARGINS_M = (0.1, 0.0)  # ... and the clearance beyond the robot radius i
 DETOUR_STRETCH, DETOUR_SLACK_M = 2.0, 2.0   # ... and the longest detour: this times the stretch it replaces, plus this
 
 
-def inflate(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
-    """Cells within ``radius_cells`` (Euclidean, centre to centre) of an occupied cell, occupied included."""
+def inflate(occupied: np.ndarray, radius_cells: float, kernel: str = "numba") -> np.ndarray:
+    """Cells within ``radius_cells`` (Euclidean, centre to centre) of an occupied cell, occupied included
+    (:func:`fprepro.clearance.distance_to_occupied`, compiled unless ``kernel = "numpy"``)."""
     occupied = np.asarray(occupied, bool)
     if radius_cells < 0:
         raise FpreproError(f"inflation radius {radius_cells} cells is negative; give a radius >= 0")
     if not occupied.any():
         return np.zeros_like(occupied)
-    return distance_transform_edt(~occupied) <= radius_cells
+    return distance_to_occupied(occupied, kernel) <= radius_cells
 
 
 def octile(d_row: np.ndarray | float, d_col: np.ndarray | float) -> np.ndarray | float:
@@ -305,6 +306,25 @@ class GridPlanner:
         return None if cells is None else cell_centres(cells, self.origin, self.cell)
 
 
+@numba.njit(cache=True)
+def mark_rays(gs: np.ndarray, ends: np.ndarray, stop: np.ndarray, step: float, h: int, w: int,
+              mark: np.ndarray) -> None:
+    """:meth:`OccupancyGrid2D.ray_samples` compiled: each ray walked from ``gs`` every ``step`` cells to
+    ``stop`` cells short of its end, the cell of each sample set in the flat ``mark`` (``h x w``) directly,
+    with the same float64 arithmetic in the same order (so the same cells) and no arrays of samples."""
+    for i in range(ends.shape[0]):
+        v0, v1 = ends[i, 0] - gs[0], ends[i, 1] - gs[1]
+        length = np.sqrt(v0 * v0 + v1 * v1)
+        count = max(np.int64(np.floor((length - stop[i]) / step)) + 1, 1)
+        norm = max(length, 1e-9)
+        u0, u1 = v0 / norm, v1 / norm
+        for k in range(count):
+            t = min(k * step, length)
+            col = min(max(np.int64(np.floor(gs[0] + u0 * t)), 0), w - 1)
+            row = min(max(np.int64(np.floor(gs[1] + u1 * t)), 0), h - 1)
+            mark[row * w + col] = True
+
+
 @dataclass
 class OccupancyGrid2D:
     """The SLAM baseline's 2D log-odds map, fixed extent, built online from scans at the true pose.
@@ -322,6 +342,7 @@ class OccupancyGrid2D:
     log_odds_min: float = -2.0
     log_odds_max: float = 3.5
     ray_step: float = 0.5                      # ray sampling step, cells
+    kernel: str = "numba"                      # the rays walked compiled (:func:`mark_rays`) or in numpy
     log_odds: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -329,6 +350,7 @@ class OccupancyGrid2D:
         if min(self.shape) < 1 or self.cell <= 0:
             raise FpreproError(f"occupancy grid of shape {self.shape} and cell {self.cell} m; "
                                "give at least 1x1 cells and a cell > 0")
+        check_kernel(self.kernel, "occupancy grid")
         self.log_odds = np.zeros(self.shape, np.float32)
 
     def to_grid(self, xy: np.ndarray) -> np.ndarray:
@@ -368,7 +390,10 @@ class OccupancyGrid2D:
         # rays to returns stop half a cell short of the return; clipped rays run to the grid edge
         stop = np.where(inside, 0.5, 0.0)
         mark = np.zeros(self.log_odds.size, bool)
-        mark[self.ray_samples(gs, ends, stop)] = True
+        if self.kernel == "numba":
+            mark_rays(gs.astype(float), ends, stop.astype(float), float(self.ray_step), self.shape[0], self.shape[1], mark)
+        else:
+            mark[self.ray_samples(gs, ends, stop)] = True
         mark[self.flat_index(ends[~inside])] = True         # the edge cell a clipped ray reaches
         hit = np.unique(self.flat_index(gp[inside]))
         mark[hit] = False

@@ -60,9 +60,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
+from fprepro.clearance import distance_to_occupied
 from fprepro.errors import FpreproError
 from fprepro.kernels import check_kernel
 from fprepro.navigation.mppi_kernels import candidate_points, rollout_costs
@@ -141,12 +141,14 @@ class ObstacleField:
     ``origin`` is the ``(x, y)`` in metres of the lower corner of cell ``(0, 0)`` and ``cell`` the cell
     size in metres; cell ``(row, col)`` covers ``[ox + col*cell, ox + (col+1)*cell) x [oy + row*cell, ...)``.
     The clearance of a cell is ``distance_transform_edt(~occupied) * cell`` (cell centre to the nearest
-    occupied cell's centre; 0 on occupied cells); points off the grid are far (``OFF_GRID_DISTANCE``).
+    occupied cell's centre; 0 on occupied cells; :func:`fprepro.clearance.distance_to_occupied`,
+    compiled unless ``kernel = "numpy"``); points off the grid are far (``OFF_GRID_DISTANCE``).
     """
 
     occupied: np.ndarray
     origin: tuple[float, float] = (0.0, 0.0)
     cell: float = 0.05
+    kernel: str = "numba"
     clearance: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -159,7 +161,7 @@ class ObstacleField:
         self.occupied = occ
         self.origin = (float(self.origin[0]), float(self.origin[1]))
         if occ.any():
-            self.clearance = distance_transform_edt(~occ) * float(self.cell)
+            self.clearance = distance_to_occupied(occ, self.kernel) * float(self.cell)
         else:
             self.clearance = np.full(occ.shape, OFF_GRID_DISTANCE)
 

@@ -59,6 +59,7 @@ def _clip_to_box(g0, g1, g2, gs, hi0, hi1, hi2):
         t = min(t, (hi2 - gs[2]) / v2)
     elif v2 < 0:
         t = min(t, (lo - gs[2]) / v2)
+    t = max(t, 0.0)
     return gs[0] + v0 * t, gs[1] + v1 * t, gs[2] + v2 * t
 
 

@@ -339,14 +339,16 @@ def inside_box(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray, closed: bool = F
 
 
 def clip_to_box(origin: np.ndarray, pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Segments ``origin -> pts`` cut where they leave the box ``[lo, hi]`` (origin inside)."""
+    """Segments ``origin -> pts`` cut where they leave the box ``[lo, hi]``.  The origin should lie inside; one on
+    a face, just outside ``[lo, hi]`` in an axis its segment goes out along, gives the origin (``t`` is at least 0),
+    not a point extrapolated backwards (the SLAM grid's sensor on its edge cell)."""
     out = np.array(pts, dtype=float)
     outside = np.flatnonzero(~inside_box(out, lo, hi, closed=True))
     v = out[outside] - origin
     with np.errstate(divide="ignore", invalid="ignore"):
         t_hi = np.where(v > 0, (hi - origin) / v, np.inf)
         t_lo = np.where(v < 0, (lo - origin) / v, np.inf)
-    t = np.minimum(1.0, np.minimum(t_hi, t_lo).min(axis=1))
+    t = np.maximum(np.minimum(1.0, np.minimum(t_hi, t_lo).min(axis=1)), 0.0)
     out[outside] = origin + v * t[:, None]
     return out
 
