@@ -40,3 +40,13 @@ def test_no_occupied_cell_and_other_kernels_are_refused():
         distance_to_occupied(np.zeros((4, 4), bool))
     with pytest.raises(FpreproError, match="kernel"):
         distance_to_occupied(np.ones((4, 4), bool), "fortran")
+
+
+def test_a_plans_clearance_is_scipys_on_the_padded_plan():
+    """fprepro.floorplan.io.clearance (the FTG's, the worlds' and the wall caster's) on a shipped plan."""
+    from fprepro.floorplan.io import clearance
+    from fprepro.floorplan.sources import open_floorplan
+    from fprepro.paths import REPO
+    from fprepro.sim.config import load_environment
+    free = open_floorplan(load_environment().scene("hm3d_1").source, base=REPO).free
+    assert np.array_equal(clearance(free), distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1])

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
+from fprepro.clearance import distance_to_occupied
 from fprepro.errors import FpreproError
 from fprepro.floorplan.cleanup import clean_floorplan
 from fprepro.floorplan.line_drawing import read_plan_file
@@ -55,8 +55,9 @@ class Floorplan:
 
 
 def clearance(free: np.ndarray) -> np.ndarray:
-    """Euclidean distance (pixels) of each free cell to the nearest occupied cell or the image edge."""
-    return ndimage.distance_transform_edt(np.pad(free, 1))[1:-1, 1:-1]
+    """Euclidean distance (pixels) of each free cell to the nearest occupied cell or the image edge
+    (:func:`fprepro.clearance.distance_to_occupied` of the plan padded with one occupied pixel)."""
+    return distance_to_occupied(~np.pad(np.asarray(free, bool), 1))[1:-1, 1:-1]
 
 
 def validate(free: np.ndarray, name: str, min_clearance_px: float = MIN_CLEARANCE_PX) -> np.ndarray:
