@@ -35,7 +35,7 @@ def distance_to_occupied(occupied: np.ndarray, kernel: str = "numba") -> np.ndar
 
 @numba.njit(cache=True)
 def _envelope(f: np.ndarray, out: np.ndarray, v: np.ndarray, z: np.ndarray, h: np.ndarray) -> None:
-    """``out[x] = min_q (x - q)^2 + f[q]`` over one line (Felzenszwalb and Huttenlocher's 1-D transform);
+    """``out[x] = sqrt(min_q (x - q)^2 + f[q])`` over one line (Felzenszwalb and Huttenlocher's 1-D transform);
     ``v``, ``z`` and ``h`` are work arrays (the envelope's parabolas, their boundaries, ``f[q] + q^2``)."""
     n = f.shape[0]
     for q in range(n):

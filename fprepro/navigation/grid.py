@@ -342,7 +342,7 @@ class OccupancyGrid2D:
     log_odds_min: float = -2.0
     log_odds_max: float = 3.5
     ray_step: float = 0.5                      # ray sampling step, cells
-    kernel: str = "numba"                      # the rays walked compiled (:func:`mark_rays`) or in numpy
+    kernel: str = "numba"                      # rays (:func:`mark_rays`) and inflation compiled, or numpy
     log_odds: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -391,7 +391,7 @@ class OccupancyGrid2D:
         stop = np.where(inside, 0.5, 0.0)
         mark = np.zeros(self.log_odds.size, bool)
         if self.kernel == "numba":
-            mark_rays(gs.astype(float), ends, stop.astype(float), float(self.ray_step), self.shape[0], self.shape[1], mark)
+            mark_rays(gs, ends, stop, float(self.ray_step), self.shape[0], self.shape[1], mark)
         else:
             mark[self.ray_samples(gs, ends, stop)] = True
         mark[self.flat_index(ends[~inside])] = True         # the edge cell a clipped ray reaches
@@ -425,7 +425,7 @@ class OccupancyGrid2D:
 
     def planning_free(self, radius_cells: float) -> np.ndarray:
         """Plannable cells: not within ``radius_cells`` of an occupied cell (unknown counts as free)."""
-        return ~inflate(self.occupied, radius_cells)
+        return ~inflate(self.occupied, radius_cells, self.kernel)
 
     def planner(self, radius_cells: float) -> GridPlanner:
         """A :class:`GridPlanner` on the current map inflated by ``radius_cells``."""
