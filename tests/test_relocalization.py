@@ -29,12 +29,12 @@ def _filter(**kw):
     return pf
 
 
-def _far_track(k0=0):
-    """A place 12 m ahead of the cloud, moving on with the odometry (0.2 m a frame): fresh fits per call."""
+def _far_track(k0=0, step_m=0.2):
+    """A place 12 m ahead of the cloud, moving on with the odometry (``step_m`` a frame): fresh fits per call."""
     k = [k0]
     def fits():
         k[0] += 1
-        return [hyp(Pose2D(580.0 + 0.2 * PPM * k[0], 100.0, 0.0))]
+        return [hyp(Pose2D(580.0 + step_m * PPM * k[0], 100.0, 0.0))]
     return fits
 
 
@@ -49,6 +49,17 @@ def test_a_track_resets_after_track_updates_once_the_start_is_confirmed():
     pf = _filter(track_updates=3, reset_travel_m=0.0)
     _still(pf, _cloud_fit(pf), 1)
     assert _still(pf, _far_track(), 4)[:3] == [0, 0, 40]            # the knobs
+
+
+def test_a_track_resets_only_after_reset_travel_m_of_driving():
+    """architectural_5005 (docs/traces.md): eight agreeing fits of a look-alike place over 0.5-1 m of slow
+    driving reset the filter to it with the default ``reset_travel_m = 0.5``; 1.0 waits for a metre."""
+    def injections(**kw):
+        pf = _filter(**kw)
+        _still(pf, _cloud_fit(pf), 1, step_m=0.09)
+        return _still(pf, _far_track(step_m=0.09), 14, step_m=0.09)
+    assert injections() == [0] * 7 + [40] + [0] * 6                # the 8th update, 0.63 m since the track began
+    assert injections(reset_travel_m=1.0) == [0] * 12 + [40, 0]   # waits for 12 x 0.09 m = 1.08 m
 
 
 def test_a_known_start_is_not_doubted_before_a_fit_confirms_it():
@@ -94,15 +105,18 @@ def test_a_fit_the_scale_gate_dropped_still_shows_the_cloud_is_right():
     assert run(True) == 0                                             # every third frame a gated fit at the cloud
 
 
-@pytest.mark.parametrize("rule", ["cloud", "tracks"])
-def test_a_kidnapping_with_a_look_alike_room_is_recovered(rule):
+@pytest.mark.parametrize("rule, travel_m, recovers", [("cloud", 0.5, False), ("tracks", 0.5, True),
+                                                       ("cloud", 1.0, True), ("tracks", 1.0, True)])
+def test_a_kidnapping_with_a_look_alike_room_is_recovered(rule, travel_m, recovers):
     """Kidnapped at step 20: a look-alike room 8.5 m on fits every frame and the right place every other
     frame at first, then (from step 28) the right place every frame and the look-alike two frames in three
-    (as on the drawn flat of check-contracts).  The kidnap's first reset goes to the look-alike; tracks reset to both and the right
-    place wins in the weights within 30 frames; the "cloud" trigger stays on the look-alike."""
+    (as on the drawn flat of check-contracts).  With 0.5 m of travel the kidnap's first reset goes to the
+    look-alike; tracks reset to both and the right place wins in the weights within 30 frames; the "cloud"
+    trigger stays on the look-alike.  With a metre (``reset_travel_m = 1.0``) both recover here."""
     rng = np.random.default_rng(41)
     truth, deltas = trajectory(80, rng, start=(5.0, 5.0, 0.0))
-    pf = ParticleFilter(FilterConfig(particles=1000, reset_rule=rule), rng=np.random.default_rng(42))
+    pf = ParticleFilter(FilterConfig(particles=1000, reset_rule=rule, reset_travel_m=travel_m),
+                        rng=np.random.default_rng(42))
     pf.init_tracking(to_px(truth[0]), PPM)
     scale, errs = ScaleEstimator(), []
     for k, (d, t) in enumerate(zip(deltas, truth[1:])):
@@ -118,7 +132,7 @@ def test_a_kidnapping_with_a_look_alike_room_is_recovered(rule):
     recovered = 20 + next(i for i in range(len(errs) - 20) if max(errs[20 + i:]) < 0.5 * PPM) \
         if max(errs[-5:]) < 0.5 * PPM else None
     assert max(errs[:20]) < 0.1 * PPM
-    if rule == "tracks":
+    if recovers:
         assert recovered is not None and recovered - 20 <= 30
     else:
         assert min(errs[-20:]) > 3.0 * PPM
