@@ -53,6 +53,18 @@ def test_longest_expected_tasks_go_first():
     assert {mixed[i].profile for i in first} == {"full"}
 
 
+def test_default_workers_are_the_cores_unless_fprepro_workers_says(monkeypatch):
+    from fprepro.timing import cores
+    monkeypatch.delenv(sweep.WORKERS_ENV, raising=False)
+    assert sweep.default_workers() == cores()
+    monkeypatch.setenv(sweep.WORKERS_ENV, "3")
+    assert sweep.default_workers() == 3
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv(sweep.WORKERS_ENV, bad)
+        with pytest.raises(FpreproError, match="FPREPRO_WORKERS must be a whole number"):
+            sweep.default_workers()
+
+
 def test_tidy_csv_round_trips_exactly(tmp_path):
     rows = [sweep._tidy({"experiment": "table3", "profile": "quick", "scene": "hm3d_1", "row": "SLAM",
                          "seed_index": 0, "seed": 123, "route": 1, "success": True, "spl": 0.1 + 0.2,

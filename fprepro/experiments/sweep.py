@@ -841,9 +841,20 @@ def run_version(tasks: list[EpisodeTask], swapped: str = "") -> str:
                         "seeds": [t.seed for t in tasks]})
 
 
+WORKERS_ENV = "FPREPRO_WORKERS"
+
+
 def default_workers() -> int:
-    """One worker process per core (every core busy; ``--workers`` or ``workers=`` sets another number)."""
-    return cores()
+    """One worker process per core (every core busy; ``--workers`` or ``workers=`` sets another number), or
+    ``FPREPRO_WORKERS`` when set: the test runner sets 1, as its own processes already fill the cores and a
+    notebook's LocalCluster beside them would only add processes to start and set-ups to load."""
+    value = os.environ.get(WORKERS_ENV, "").strip()
+    if not value:
+        return cores()
+    if not value.isdigit() or int(value) < 1:
+        raise FpreproError(f"{WORKERS_ENV} must be a whole number of worker processes (1 or more), got {value!r}; "
+                           f"unset it for one per core")
+    return int(value)
 
 
 def table2(profile: str = "quick", seeds: int = 1, scenes=None, progress=print, standins: bool = True,
