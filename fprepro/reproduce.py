@@ -12,7 +12,8 @@ Every core busy: up to ``--jobs`` notebooks run at once (default: the machine's 
 first (the last run's time of each); a notebook starts only when the notebooks it reads from
 (:data:`READS`) have finished.  With more than one at once, every kernel runs one BLAS / OpenMP / torch
 thread (:data:`THREAD_VARIABLES`): the notebooks and their Dask workers fill the cores, and a second thread
-per process would only contend.  One line is printed per notebook as it finishes, with its time beside the
+per process would only contend; in the quick profile each notebook then runs its tables in its own process
+(:data:`SIDE_BY_SIDE_WORKERS`).  One line is printed per notebook as it finishes, with its time beside the
 profile's budget per notebook (:data:`NOTEBOOK_BUDGET_S`), and at the end the run's CPU use: user + sys
 time of this process and all it started, over wall time x cores.
 
@@ -38,7 +39,7 @@ from pathlib import Path
 from fprepro.console import HEADLESS_ENV, quiet_fds
 from fprepro.errors import FpreproError
 from fprepro.paths import NOTEBOOKS, config_hash, file_sha256, kit_version, results_dir
-from fprepro.timing import cores
+from fprepro.timing import WORKERS_ENV, cores
 
 # What a notebook reads that another notebook writes: it starts only after those have finished.
 # 09 reuses Table II (written by 06) and Table III (written by 08) from results/tables instead of recomputing them.
@@ -47,6 +48,10 @@ READS = {"09_reproduce_tables": ("06_particle_filter", "08_navigation")}
 COSTLIEST_FIRST = ("06_particle_filter", "08_navigation", "10_swap_a_stage", "09_reproduce_tables",
                    "11_your_floorplan", "04_contrastive_training", "03_perception")
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+# A notebook's sweep workers (FPREPRO_WORKERS) while notebooks run side by side; None: one per core.  Quick: its
+# own process -- a first look's tables are too short for a LocalCluster's start and set-up loading to pay
+# beside another notebook (measured in docs/architecture.md).  Full: a cluster, as its long tables end alone.
+SIDE_BY_SIDE_WORKERS = {"quick": 1, "full": None}
 NOTEBOOK_BUDGET_S = {"quick": 90.0, "full": None}     # the most one notebook may take (quick: a first look)
 RUN_BUDGET_MIN = {"quick": 8.0, "full": 90.0}          # the whole run, set-up included (README)
 
@@ -153,6 +158,19 @@ def execute(book: Path, out: Path, profile: str) -> float:
     return time.perf_counter() - t
 
 
+def side_by_side_environment(profile: str, jobs: int, environ) -> dict:
+    """What the kernels' environment gets with ``jobs`` notebooks at once: with more than one, one thread per
+    process (:data:`THREAD_VARIABLES`) and the profile's sweep workers (:data:`SIDE_BY_SIDE_WORKERS`), unless
+    ``environ`` already sets ``FPREPRO_WORKERS`` (a user's choice stays theirs)."""
+    if jobs <= 1:
+        return {}
+    env = {name: "1" for name in THREAD_VARIABLES}
+    workers = SIDE_BY_SIDE_WORKERS[profile]
+    if workers is not None and not environ.get(WORKERS_ENV):
+        env[WORKERS_ENV] = str(workers)
+    return env
+
+
 def run_reproduce(args) -> int:
     books = notebooks()
     if args.only:
@@ -163,8 +181,7 @@ def run_reproduce(args) -> int:
     if jobs < 1:
         raise FpreproError(f"--jobs must be at least 1, got {jobs}")
     out = results_dir("notebooks")
-    if jobs > 1:          # the cores are filled by notebooks side by side and their workers: one thread each
-        os.environ.update({name: "1" for name in THREAD_VARIABLES})
+    os.environ.update(side_by_side_environment(args.profile, jobs, os.environ))
     os.environ["FPREPRO_PROFILE"] = args.profile
     os.environ[HEADLESS_ENV] = "1"          # no live widgets under papermill (console.headless)
     from fprepro.eval.cache import prune_report, size_report   # recording and dataset code: only for this command

@@ -11,6 +11,10 @@ from typing import Callable
 
 import numpy as np
 
+from fprepro.errors import FpreproError
+
+WORKERS_ENV = "FPREPRO_WORKERS"      # the worker processes of a table or sweep not told a number
+
 
 def median_time(fn: Callable[[], object], repeats: int, warmup: int = 1) -> float:
     """Median wall-clock seconds of ``fn()`` over ``repeats`` runs after ``warmup`` runs."""
@@ -28,6 +32,20 @@ def cores() -> int:
     """The cores this process may run on (its CPU affinity; every core busy is the default of the sweeps and
     of ``reproduce``)."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def default_workers() -> int:
+    """One worker process per core (every core busy; ``--workers`` or ``workers=`` sets another number), or
+    ``FPREPRO_WORKERS`` when set: ``bash run.sh test`` and a quick ``reproduce`` with notebooks side by side set
+    1, as their own processes already fill the cores and a notebook's LocalCluster beside them would only add
+    processes to start and set-ups to load."""
+    value = os.environ.get(WORKERS_ENV, "").strip()
+    if not value:
+        return cores()
+    if not value.isdigit() or int(value) < 1:
+        raise FpreproError(f"{WORKERS_ENV} must be a whole number of worker processes (1 or more), got {value!r}; "
+                           f"unset it for one per core")
+    return int(value)
 
 
 def threads_per_process() -> int:

@@ -3,8 +3,10 @@ finish together (longest processing time first) instead of one waiting on a note
 
 SLOW_FIRST = ("test_notebook_runs[06_", "test_notebook_runs[10_", "test_notebook_runs[11_",
               "test_notebook_runs[04_", "test_run_navigates_the_goals_a_small_plan_offers",
-              "test_sweep_on_dask_equals_the_serial_run", "test_localize_tum_writes_the_truth_beside_it",
-              "test_a_real_discrepancy_episode_runs")
+              "test_sweep_on_a_command_line_cluster", "test_the_same_seed_gives_the_same_episode_byte_for_byte",
+              "test_sweep_on_dask_equals_the_serial_run", "test_a_stopped_run_picks_up_from_its_checkpoint",
+              "test_notebook_runs[05_", "test_notebook_runs[03_", "test_ours_tracks_and_estimates_the_scale",
+              "test_localize_tum_writes_the_truth_beside_it", "test_a_real_discrepancy_episode_runs")
 
 
 def _rank(item) -> int:

@@ -120,3 +120,13 @@ def test_the_readme_gets_the_block_of_the_results_page_and_one_without_markers_i
     with pytest.raises(FpreproError, match="no <!-- results:begin -->"):
         write_results("quick", tmp_path, tmp_path / "docs2", bare, _record())
     assert not (tmp_path / "docs2").exists() and bare.read_text() == "# no markers\n"   # nothing half-written
+
+
+def test_notebooks_side_by_side_get_one_thread_and_in_quick_no_cluster_of_their_own():
+    from fprepro.reproduce import THREAD_VARIABLES, side_by_side_environment
+    from fprepro.timing import WORKERS_ENV
+    assert side_by_side_environment("quick", 1, {}) == {}
+    quick = side_by_side_environment("quick", 2, {})
+    assert quick[WORKERS_ENV] == "1" and all(quick[v] == "1" for v in THREAD_VARIABLES)
+    assert WORKERS_ENV not in side_by_side_environment("full", 2, {})          # full: a cluster per notebook
+    assert WORKERS_ENV not in side_by_side_environment("quick", 2, {WORKERS_ENV: "3"})   # the user's stays

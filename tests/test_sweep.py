@@ -54,15 +54,15 @@ def test_longest_expected_tasks_go_first():
 
 
 def test_default_workers_are_the_cores_unless_fprepro_workers_says(monkeypatch):
-    from fprepro.timing import cores
-    monkeypatch.delenv(sweep.WORKERS_ENV, raising=False)
-    assert sweep.default_workers() == cores()
-    monkeypatch.setenv(sweep.WORKERS_ENV, "3")
-    assert sweep.default_workers() == 3
+    from fprepro import timing
+    monkeypatch.delenv(timing.WORKERS_ENV, raising=False)
+    assert timing.default_workers() == timing.cores()
+    monkeypatch.setenv(timing.WORKERS_ENV, "3")
+    assert timing.default_workers() == 3
     for bad in ("0", "two", "-1"):
-        monkeypatch.setenv(sweep.WORKERS_ENV, bad)
+        monkeypatch.setenv(timing.WORKERS_ENV, bad)
         with pytest.raises(FpreproError, match="FPREPRO_WORKERS must be a whole number"):
-            sweep.default_workers()
+            timing.default_workers()
 
 
 def test_tidy_csv_round_trips_exactly(tmp_path):

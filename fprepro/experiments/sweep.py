@@ -51,7 +51,7 @@ from fprepro.localization.localizer import PreparedFloorplan
 from fprepro.memory import keep_freed_memory
 from fprepro.paths import REPO, cache_dir, config_hash, entry_lock, kit_version, results_dir, versioned_name
 from fprepro.sim.config import Environment, load_environment
-from fprepro.timing import cores
+from fprepro.timing import default_workers
 
 from fprepro.experiments.experiment_names import EXPERIMENTS
 SCALES_GIVEN = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)     # the scale handed to AMCL, times the true one
@@ -839,22 +839,6 @@ def run_version(tasks: list[EpisodeTask], swapped: str = "") -> str:
     signature, the tasks and their seeds; the stamp of its CSV and the first line of its checkpoint."""
     return config_hash({"kit": kit_version(), "swapped": swapped, "tasks": [t.label() for t in tasks],
                         "seeds": [t.seed for t in tasks]})
-
-
-WORKERS_ENV = "FPREPRO_WORKERS"
-
-
-def default_workers() -> int:
-    """One worker process per core (every core busy; ``--workers`` or ``workers=`` sets another number), or
-    ``FPREPRO_WORKERS`` when set: the test runner sets 1, as its own processes already fill the cores and a
-    notebook's LocalCluster beside them would only add processes to start and set-ups to load."""
-    value = os.environ.get(WORKERS_ENV, "").strip()
-    if not value:
-        return cores()
-    if not value.isdigit() or int(value) < 1:
-        raise FpreproError(f"{WORKERS_ENV} must be a whole number of worker processes (1 or more), got {value!r}; "
-                           f"unset it for one per core")
-    return int(value)
 
 
 def table2(profile: str = "quick", seeds: int = 1, scenes=None, progress=print, standins: bool = True,
