@@ -27,7 +27,8 @@ export MPLBACKEND=Agg
 case "${1:-}" in
   reproduce) shift; exec .venv/bin/python -m fprepro reproduce --profile quick "$@" ;;
   test) shift; export FPREPRO_PROFILE=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 FPREPRO_WORKERS=1
-        # two test processes, one BLAS thread and no LocalCluster each (they fill the cores), longest first (tests/conftest.py)
-        exec .venv/bin/python -m pytest -q -n 2 --dist worksteal tests "$@" ;;
+        # two test processes, one BLAS thread and no LocalCluster each (they fill the cores); the longest tests
+        # first (tests/conftest.py), handed out one at a time to whichever process is free
+        exec .venv/bin/python -m pytest -q -n 2 --dist load --maxschedchunk 1 tests "$@" ;;
   *) echo "usage: bash run.sh reproduce|test" >&2; exit 2 ;;
 esac

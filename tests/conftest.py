@@ -1,5 +1,7 @@
-"""Test order for ``pytest -n 2`` (``bash run.sh test``): the longest tests first, so that the two workers
-finish together (longest processing time first) instead of one waiting on a notebook started last."""
+"""Test order for ``pytest -n 2 --dist load --maxschedchunk 1`` (``bash run.sh test``): the longest tests first,
+each handed to whichever worker is free, so that the two finish together (longest processing time first).
+xdist's default chunks would give the first worker a run of the longest tests (measured: 479 s of pytest
+against 405 s of work per worker)."""
 
 SLOW_FIRST = ("test_notebook_runs[06_", "test_notebook_runs[10_", "test_notebook_runs[11_",
               "test_notebook_runs[04_", "test_run_navigates_the_goals_a_small_plan_offers",
