@@ -22,8 +22,9 @@ CI-sized: two values per axis, one scene, one seed, one short route per navigati
 
 The sweep's **design** (which worlds: the axis values, and which scenes) is the profile's unless chosen
 apart from it (``sweep --design full``): the quick profile's routes through the full design's worlds is a
-three-seed sweep that fits a 2-core session (about 1.5 h); the full profile's routes through them about
-4.6 h on two workers (measured cost per world: ~140 s of one core on quick routes, ~460 s on full ones).
+three-seed sweep that the full ``reproduce`` runs in notebook 09 (about 17 min of its 20 on 2 cores, 648 tasks,
+in the full run of docs/results.md); the full profile's routes through them take several hours on one
+machine (about 3x a quick route's cost per world), the job for a Dask cluster of your own (README).
 """
 from __future__ import annotations
 
